@@ -1,0 +1,134 @@
+//! Recognising what a user passed: WOMD Scenario shards, WOMD tf.Example shards, or AV2
+//! scenario folders, and reading them into scenes.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use scene::Scenario;
+use scene::tfrecord::RecordReader;
+
+/// The format of one input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputKind {
+    WomdScenario,
+    WomdTfExample,
+    Av2,
+}
+
+impl InputKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            InputKind::WomdScenario => "womd-scenario",
+            InputKind::WomdTfExample => "womd-tf-example",
+            InputKind::Av2 => "av2",
+        }
+    }
+}
+
+/// One resolved input: a TFRecord shard or an AV2 scenario folder.
+#[derive(Debug, Clone)]
+pub struct Input {
+    pub path: PathBuf,
+    pub kind: InputKind,
+}
+
+fn is_av2_scenario_dir(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .map(|entries| {
+            entries.filter_map(|e| e.ok()).any(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                name.starts_with("scenario_") && name.ends_with(".parquet")
+            })
+        })
+        .unwrap_or(false)
+}
+
+/// Detects the record type of a TFRecord shard from its first record.
+fn tfrecord_kind(path: &Path) -> Result<InputKind> {
+    let first = RecordReader::open(path)?
+        .next()
+        .with_context(|| format!("{}: no record", path.display()))??;
+    if scene::womd::decode_scenario(path, &first).is_ok() {
+        return Ok(InputKind::WomdScenario);
+    }
+    if scene::womd::tf_example::ExampleScene::decode(path, &first).is_ok() {
+        return Ok(InputKind::WomdTfExample);
+    }
+    // Neither: report the Scenario decoder's error, which names record and offset.
+    scene::womd::decode_scenario(path, &first)?;
+    unreachable!("decode_scenario failed above")
+}
+
+/// Resolves user inputs (files, directories, globs; AV2 scenario or split folders).
+pub fn resolve(inputs: &[PathBuf]) -> Result<Vec<Input>> {
+    let mut out = Vec::new();
+    for input in inputs {
+        if input.is_dir() && (is_av2_scenario_dir(input) || has_av2_subdirs(input)) {
+            for dir in av2::find_scenario_dirs(std::slice::from_ref(input))? {
+                out.push(Input {
+                    path: dir,
+                    kind: InputKind::Av2,
+                });
+            }
+            continue;
+        }
+        for path in scene::inputs::expand(std::slice::from_ref(input))? {
+            let kind = tfrecord_kind(&path)?;
+            out.push(Input { path, kind });
+        }
+    }
+    if out.is_empty() {
+        bail!("no inputs");
+    }
+    Ok(out)
+}
+
+fn has_av2_subdirs(dir: &Path) -> bool {
+    std::fs::read_dir(dir)
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok())
+                .any(|e| e.path().is_dir() && is_av2_scenario_dir(&e.path()))
+        })
+        .unwrap_or(false)
+}
+
+/// Calls `f` for every scenario of `input`, streaming (one record at a time for TFRecords).
+/// Returns the number of corrupt records skipped (only with `skip_corrupt`).
+pub fn for_each_scenario(
+    input: &Input,
+    skip_corrupt: bool,
+    mut f: impl FnMut(Scenario) -> Result<()>,
+) -> Result<usize> {
+    match input.kind {
+        InputKind::WomdScenario => {
+            let mut reader = scene::womd::ScenarioReader::open(&input.path)?.skip_corrupt(skip_corrupt);
+            for s in reader.by_ref() {
+                f(s?)?;
+            }
+            Ok(reader.skipped())
+        }
+        InputKind::WomdTfExample => {
+            let mut skipped = 0;
+            for ex in scene::womd::tf_example::ExampleReader::open(&input.path)? {
+                match ex.and_then(|e| e.to_scenario()) {
+                    Ok(s) => f(s)?,
+                    Err(e @ (scene::SceneError::Truncated { .. }
+                    | scene::SceneError::LengthCrc { .. }
+                    | scene::SceneError::DataCrc { .. })) => return Err(e.into()),
+                    Err(e) if skip_corrupt => {
+                        tracing::warn!("skipping corrupt record: {e}");
+                        skipped += 1;
+                    }
+                    Err(e) => return Err(e.into()),
+                }
+            }
+            Ok(skipped)
+        }
+        InputKind::Av2 => {
+            f(av2::read_scenario_dir(&input.path)?)?;
+            Ok(0)
+        }
+    }
+}

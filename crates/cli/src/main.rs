@@ -1,0 +1,51 @@
+//! `redmotion`: motion prediction on WOMD and Argoverse 2 with RedMotion, without TensorFlow or
+//! Python. Each subcommand lives in its own module under `commands/`.
+
+mod commands;
+mod datasets;
+mod progress;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// RedMotion motion prediction: exact WOMD/AV2 readers, features, networks and metrics.
+#[derive(Parser, Debug)]
+#[command(name = "redmotion", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// Log filter (e.g. `info`, `debug`, `scene=trace`); also read from RUST_LOG.
+    #[arg(long, global = true, default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Count scenarios, tracks, map features and tracks to predict in data files.
+    ///
+    /// Accepts WOMD Scenario TFRecords, WOMD v1.0 tf.Example TFRecords (detected from the first
+    /// record), AV2 scenario folders or split folders, directories and glob patterns.
+    Inspect(commands::inspect::Args),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let filter = std::env::var("RUST_LOG").unwrap_or_else(|_| cli.log.clone());
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::new(filter))
+        .with_writer(std::io::stderr)
+        .init();
+    match run(cli.command) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Command) -> Result<()> {
+    match command {
+        Command::Inspect(args) => commands::inspect::run(args),
+    }
+}

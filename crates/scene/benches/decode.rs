@@ -1,0 +1,64 @@
+//! Decode throughput of the WOMD readers (MB/s and scenarios/s), one core and all cores.
+//!
+//! `cargo bench -p scene --bench decode`. Inputs are the real files in `../shared/data/womd`
+//! (skipped with a notice when absent), decoded from memory so that disk speed is not measured:
+//! framing + CRC checks + protobuf decode + conversion into the scene model.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rayon::prelude::*;
+use scene::tfrecord::{Record, RecordReader};
+
+fn load(rel: &str) -> Option<Vec<u8>> {
+    let path = testdata::shared_file(rel)?;
+    Some(std::fs::read(path).expect("read shared file"))
+}
+
+fn decode_all(bytes: &[u8]) -> usize {
+    let path = std::path::Path::new("<bench>");
+    RecordReader::new(path, bytes)
+        .map(|r| {
+            let r = r.expect("frame");
+            scene::womd::decode_scenario(path, &r).expect("decode").tracks.len()
+        })
+        .sum()
+}
+
+fn decode_examples(bytes: &[u8]) -> usize {
+    let path = std::path::Path::new("<bench>");
+    RecordReader::new(path, bytes)
+        .map(|r| {
+            let r: Record = r.expect("frame");
+            let ex = scene::womd::tf_example::ExampleScene::decode(path, &r).expect("decode");
+            ex.to_scenario().expect("convert").tracks.len()
+        })
+        .sum()
+}
+
+fn bench(c: &mut Criterion) {
+    let threads = rayon::current_num_threads();
+    let cases: [(&str, &str, fn(&[u8]) -> usize); 3] = [
+        ("womd_scenario_637f", "data/womd/motion_data_one_scenario.tfrecord", decode_all),
+        ("womd_scenario_ee51", "data/womd/womd_scenario_input.tfrecord", decode_all),
+        ("womd_tf_example", "data/womd/motion_data_one_example.tfrecord", decode_examples),
+    ];
+    for (name, rel, decode) in cases {
+        let Some(bytes) = load(rel) else { continue };
+        let mut group = c.benchmark_group(name);
+        group.throughput(Throughput::Bytes(bytes.len() as u64));
+        group.bench_function("1 core", |b| b.iter(|| decode(&bytes)));
+        // All cores: one scenario per task, as a shard reader over many files would run.
+        let copies = threads * 4;
+        group.throughput(Throughput::Bytes((bytes.len() * copies) as u64));
+        group.bench_function(format!("{threads} cores x{copies} scenarios"), |b| {
+            b.iter(|| (0..copies).into_par_iter().map(|_| decode(&bytes)).sum::<usize>())
+        });
+        group.finish();
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20);
+    targets = bench
+}
+criterion_main!(benches);

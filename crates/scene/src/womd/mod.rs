@@ -1,0 +1,200 @@
+//! WOMD readers and writers: `Scenario` protos in TFRecord shards, and v1.0 `tf.Example`s.
+
+pub mod convert;
+pub mod proto;
+pub mod tf_example;
+
+use std::path::{Path, PathBuf};
+
+use prost::Message;
+
+use crate::error::{Result, SceneError};
+use crate::scenario::Scenario;
+use crate::tfrecord::{Record, RecordReader, RecordWriter};
+
+pub use convert::{scenario_from_proto, scenario_to_proto};
+
+/// Decodes one TFRecord payload into a [`Scenario`]; `path`/`record` give the error context.
+pub fn decode_scenario(path: &Path, record: &Record) -> Result<Scenario> {
+    let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| SceneError::Decode {
+        path: path.to_path_buf(),
+        record: record.index,
+        offset: record.offset,
+        message: "waymo.open_dataset.Scenario",
+        detail: e.to_string(),
+    })?;
+    // A record that happens to parse as protobuf but is something else (e.g. a tf.Example)
+    // has no timestamps; catching it here gives a clearer message than a later failure.
+    if msg.timestamps_seconds.is_empty() && msg.tracks.is_empty() {
+        return Err(SceneError::Decode {
+            path: path.to_path_buf(),
+            record: record.index,
+            offset: record.offset,
+            message: "waymo.open_dataset.Scenario",
+            detail: "no timestamps_seconds and no tracks (is this a tf.Example file?)".into(),
+        });
+    }
+    scenario_from_proto(&msg).map_err(|what| SceneError::BadRecord {
+        path: path.to_path_buf(),
+        record: record.index,
+        offset: record.offset,
+        what: format!(
+            "scenario {}: {what}",
+            msg.scenario_id.as_deref().unwrap_or("<no id>")
+        ),
+    })
+}
+
+/// Encodes a scenario as the bytes of one TFRecord payload.
+pub fn encode_scenario(scenario: &Scenario) -> Vec<u8> {
+    scenario_to_proto(scenario).encode_to_vec()
+}
+
+/// Streams the scenarios of one TFRecord file, one record in memory at a time.
+pub struct ScenarioReader {
+    records: RecordReader,
+    skip_corrupt: bool,
+    skipped: usize,
+}
+
+impl ScenarioReader {
+    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
+        Ok(Self {
+            records: RecordReader::open(path)?,
+            skip_corrupt: false,
+            skipped: 0,
+        })
+    }
+
+    /// Skip records that frame correctly but do not decode as a valid Scenario, counting them
+    /// (see [`ScenarioReader::skipped`]). Framing errors (bad CRC, truncation) still end the
+    /// stream with an error, since the position of the next record is unknown.
+    pub fn skip_corrupt(mut self, yes: bool) -> Self {
+        self.skip_corrupt = yes;
+        self
+    }
+
+    /// Records skipped so far under `skip_corrupt`.
+    pub fn skipped(&self) -> usize {
+        self.skipped
+    }
+
+    pub fn path(&self) -> &Path {
+        self.records.path()
+    }
+}
+
+impl Iterator for ScenarioReader {
+    type Item = Result<Scenario>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            let record = match self.records.next()? {
+                Ok(r) => r,
+                Err(e) => return Some(Err(e)),
+            };
+            match decode_scenario(self.records.path(), &record) {
+                Ok(s) => return Some(Ok(s)),
+                Err(e) if self.skip_corrupt => {
+                    tracing::warn!("skipping corrupt record: {e}");
+                    self.skipped += 1;
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+    }
+}
+
+/// Reads every scenario of one TFRecord file.
+pub fn read_scenarios(path: impl AsRef<Path>) -> Result<Vec<Scenario>> {
+    ScenarioReader::open(path)?.collect()
+}
+
+/// Writes scenarios as WOMD `Scenario` records.
+pub struct ScenarioWriter {
+    records: RecordWriter,
+}
+
+impl ScenarioWriter {
+    pub fn create(path: impl AsRef<Path>) -> Result<Self> {
+        Ok(Self {
+            records: RecordWriter::create(path)?,
+        })
+    }
+
+    /// Validates and appends one scenario.
+    pub fn write(&mut self, scenario: &Scenario) -> Result<()> {
+        scenario.validate()?;
+        self.records.write(&encode_scenario(scenario))
+    }
+
+    pub fn records(&self) -> usize {
+        self.records.records()
+    }
+
+    pub fn finish(self) -> Result<()> {
+        self.records.finish().map(|_| ())
+    }
+}
+
+/// Writes `scenarios` into one TFRecord file.
+pub fn write_scenarios(path: impl AsRef<Path>, scenarios: &[Scenario]) -> Result<()> {
+    let mut w = ScenarioWriter::create(path)?;
+    for s in scenarios {
+        w.write(s)?;
+    }
+    w.finish()
+}
+
+/// Streams scenarios over many shards in order, one record in memory at a time.
+pub struct ShardStream {
+    shards: std::vec::IntoIter<PathBuf>,
+    current: Option<ScenarioReader>,
+    skip_corrupt: bool,
+    skipped: usize,
+}
+
+impl ShardStream {
+    /// `shards` as returned by [`crate::inputs::expand`].
+    pub fn new(shards: Vec<PathBuf>) -> Self {
+        Self {
+            shards: shards.into_iter(),
+            current: None,
+            skip_corrupt: false,
+            skipped: 0,
+        }
+    }
+
+    pub fn skip_corrupt(mut self, yes: bool) -> Self {
+        self.skip_corrupt = yes;
+        self
+    }
+
+    /// Records skipped so far (finished shards and the current one).
+    pub fn skipped(&self) -> usize {
+        self.skipped + self.current.as_ref().map_or(0, |r| r.skipped())
+    }
+}
+
+impl Iterator for ShardStream {
+    type Item = Result<Scenario>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        loop {
+            if let Some(reader) = &mut self.current {
+                match reader.next() {
+                    Some(item) => return Some(item),
+                    None => {
+                        self.skipped += reader.skipped();
+                        self.current = None;
+                    }
+                }
+            }
+            let path = self.shards.next()?;
+            match ScenarioReader::open(&path) {
+                Ok(r) => self.current = Some(r.skip_corrupt(self.skip_corrupt)),
+                Err(e) => return Some(Err(e)),
+            }
+        }
+    }
+}

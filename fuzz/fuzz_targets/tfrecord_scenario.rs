@@ -1,0 +1,20 @@
+//! Fuzzes the TFRecord framing and the Scenario / tf.Example decoders: any byte string must
+//! give records or typed errors, never a panic, an abort or an unbounded allocation.
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use scene::tfrecord::RecordReader;
+
+fuzz_target!(|data: &[u8]| {
+    let path = std::path::Path::new("<fuzz>");
+    for record in RecordReader::new(path, data).allow_empty(true) {
+        let Ok(record) = record else { break };
+        let _ = scene::womd::decode_scenario(path, &record);
+        if let Ok(ex) = scene::womd::tf_example::ExampleScene::decode(path, &record) {
+            let _ = ex.to_scenario();
+        }
+    }
+    // The raw bytes as a single record payload, past the framing checks.
+    let record = scene::tfrecord::Record { index: 0, offset: 0, data: data.to_vec() };
+    let _ = scene::womd::decode_scenario(path, &record);
+});
