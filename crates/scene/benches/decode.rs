@@ -18,7 +18,10 @@ fn decode_all(bytes: &[u8]) -> usize {
     RecordReader::new(path, bytes)
         .map(|r| {
             let r = r.expect("frame");
-            scene::womd::decode_scenario(path, &r).expect("decode").tracks.len()
+            scene::womd::decode_scenario(path, &r)
+                .expect("decode")
+                .tracks
+                .len()
         })
         .sum()
 }
@@ -37,9 +40,21 @@ fn decode_examples(bytes: &[u8]) -> usize {
 fn bench(c: &mut Criterion) {
     let threads = rayon::current_num_threads();
     let cases: [(&str, &str, fn(&[u8]) -> usize); 3] = [
-        ("womd_scenario_637f", "data/womd/motion_data_one_scenario.tfrecord", decode_all),
-        ("womd_scenario_ee51", "data/womd/womd_scenario_input.tfrecord", decode_all),
-        ("womd_tf_example", "data/womd/motion_data_one_example.tfrecord", decode_examples),
+        (
+            "womd_scenario_637f",
+            "data/womd/motion_data_one_scenario.tfrecord",
+            decode_all,
+        ),
+        (
+            "womd_scenario_ee51",
+            "data/womd/womd_scenario_input.tfrecord",
+            decode_all,
+        ),
+        (
+            "womd_tf_example",
+            "data/womd/motion_data_one_example.tfrecord",
+            decode_examples,
+        ),
     ];
     for (name, rel, decode) in cases {
         let Some(bytes) = load(rel) else { continue };
@@ -50,7 +65,12 @@ fn bench(c: &mut Criterion) {
         let copies = threads * 4;
         group.throughput(Throughput::Bytes((bytes.len() * copies) as u64));
         group.bench_function(format!("{threads} cores x{copies} scenarios"), |b| {
-            b.iter(|| (0..copies).into_par_iter().map(|_| decode(&bytes)).sum::<usize>())
+            b.iter(|| {
+                (0..copies)
+                    .into_par_iter()
+                    .map(|_| decode(&bytes))
+                    .sum::<usize>()
+            })
         });
         group.finish();
     }

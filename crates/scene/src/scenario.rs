@@ -57,7 +57,9 @@ pub struct Av2ScenarioInfo {
 }
 
 /// WOMD object type (`Track.ObjectType`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, Default,
+)]
 pub enum ObjectType {
     #[default]
     Unset = 0,
@@ -561,12 +563,29 @@ impl Scenario {
         self.tracks.iter().position(|t| t.id == id)
     }
 
+    /// Rounds heading and velocity to float32, the precision WOMD stores them in, so that a
+    /// scene made elsewhere (synthetic, AV2) equals itself after a WOMD write and read.
+    pub fn round_to_womd_precision(&mut self) {
+        for t in &mut self.tracks {
+            for s in &mut t.states {
+                s.heading = s.heading as f32 as f64;
+                s.velocity_x = s.velocity_x as f32 as f64;
+                s.velocity_y = s.velocity_y as f32 as f64;
+            }
+        }
+    }
+
     /// Check the invariants every consumer relies on; the readers call it, the synthetic world
     /// and tests may too. Errors name the offending track/feature/step and field.
     pub fn validate(&self) -> Result<(), crate::SceneError> {
         use crate::SceneError::Invalid;
         let n = self.num_steps();
-        let bad = |what: String| Err(Invalid { scenario: self.id.clone(), what });
+        let bad = |what: String| {
+            Err(Invalid {
+                scenario: self.id.clone(),
+                what,
+            })
+        };
         if n == 0 {
             return bad("no timestamps".into());
         }

@@ -296,7 +296,9 @@ mod tests {
     fn empty_input_is_an_error_unless_allowed() {
         let r = read_all(b"");
         assert!(matches!(r[0], Err(SceneError::EmptyFile { .. })));
-        let ok: Vec<_> = RecordReader::new("<t>", &b""[..]).allow_empty(true).collect();
+        let ok: Vec<_> = RecordReader::new("<t>", &b""[..])
+            .allow_empty(true)
+            .collect();
         assert!(ok.is_empty());
     }
 
@@ -305,7 +307,14 @@ mod tests {
         let mut bytes = encode_records([&b"abc"[..]]);
         bytes[8] ^= 1;
         let r = read_all(&bytes);
-        assert!(matches!(r[0], Err(SceneError::LengthCrc { record: 0, offset: 0, .. })));
+        assert!(matches!(
+            r[0],
+            Err(SceneError::LengthCrc {
+                record: 0,
+                offset: 0,
+                ..
+            })
+        ));
     }
 
     #[test]

@@ -24,7 +24,11 @@ fn motion_data_one_scenario_facts() {
     assert_eq!(count(ObjectType::Cyclist), 3);
     let mut sum = SceneSummary::default();
     sum.add(s);
-    assert!((sum.valid_share() - 0.608).abs() < 0.0005, "{}", sum.valid_share());
+    assert!(
+        (sum.valid_share() - 0.608).abs() < 0.0005,
+        "{}",
+        sum.valid_share()
+    );
     let ttp: Vec<_> = s
         .tracks_to_predict
         .iter()
@@ -65,7 +69,11 @@ fn motion_data_one_scenario_facts() {
         .sum();
     assert_eq!(polyline_points, 19_596);
     assert_eq!(s.dynamic_map_states.len(), 91);
-    assert!(s.dynamic_map_states.iter().all(|d| d.lane_states.len() == 12));
+    assert!(
+        s.dynamic_map_states
+            .iter()
+            .all(|d| d.lane_states.len() == 12)
+    );
 }
 
 #[test]
@@ -108,7 +116,11 @@ fn womd_scenario_input_facts_and_unknown_field() {
     );
     assert_eq!(s.objects_of_interest, vec![625, 2694]);
     assert_eq!(s.map_features.len(), 215);
-    assert!(s.dynamic_map_states.iter().all(|d| d.lane_states.is_empty()));
+    assert!(
+        s.dynamic_map_states
+            .iter()
+            .all(|d| d.lane_states.is_empty())
+    );
 }
 
 #[test]
@@ -121,7 +133,10 @@ fn tf_example_decodes() {
     assert_eq!(ex.floats("state/id").unwrap().len(), 128);
     assert_eq!(ex.floats("state/past/x").unwrap().len(), 128 * 10);
     assert_eq!(ex.floats("state/future/x").unwrap().len(), 128 * 80);
-    assert_eq!(ex.floats("roadgraph_samples/xyz").unwrap().len(), 20_000 * 3);
+    assert_eq!(
+        ex.floats("roadgraph_samples/xyz").unwrap().len(),
+        20_000 * 3
+    );
     assert_eq!(ex.ints("roadgraph_samples/id").unwrap().len(), 20_000);
     let s = ex.to_scenario().unwrap();
     assert_eq!(s.tracks.len(), 128);

@@ -32,7 +32,11 @@ fn points_to(ps: &[MapPoint]) -> Vec<proto::MapPoint> {
     ps.iter().map(point_to).collect()
 }
 
-fn enum_or<T>(v: Option<i32>, parse: fn(i32) -> Option<T>, what: impl Fn() -> String) -> Result<T, String> {
+fn enum_or<T>(
+    v: Option<i32>,
+    parse: fn(i32) -> Option<T>,
+    what: impl Fn() -> String,
+) -> Result<T, String> {
     let raw = v.unwrap_or(0);
     parse(raw).ok_or_else(|| format!("{}: enum value {} is not defined", what(), raw))
 }
@@ -88,7 +92,11 @@ fn map_feature_from(f: &proto::MapFeature, index: usize) -> Result<MapFeature, S
     let id = f.id.unwrap_or_default();
     let what = format!("map_features[{index}] (id {id})");
     let kind = match &f.feature_data {
-        None => return Err(format!("{what}: no feature_data (expected one of lane, road_line, road_edge, stop_sign, crosswalk, speed_bump, driveway)")),
+        None => {
+            return Err(format!(
+                "{what}: no feature_data (expected one of lane, road_line, road_edge, stop_sign, crosswalk, speed_bump, driveway)"
+            ));
+        }
         Some(F::Lane(l)) => MapFeatureKind::Lane(LaneCenter {
             speed_limit_mph: l.speed_limit_mph.unwrap_or_default(),
             lane_type: enum_or(l.r#type, LaneType::from_i32, || format!("{what}.lane.type"))?,
@@ -96,18 +104,38 @@ fn map_feature_from(f: &proto::MapFeature, index: usize) -> Result<MapFeature, S
             polyline: points_from(&l.polyline),
             entry_lanes: l.entry_lanes.clone(),
             exit_lanes: l.exit_lanes.clone(),
-            left_boundaries: l.left_boundaries.iter().map(|b| boundary_from(b, &what)).collect::<Result<_, _>>()?,
-            right_boundaries: l.right_boundaries.iter().map(|b| boundary_from(b, &what)).collect::<Result<_, _>>()?,
-            left_neighbors: l.left_neighbors.iter().map(|n| neighbor_from(n, &what)).collect::<Result<_, _>>()?,
-            right_neighbors: l.right_neighbors.iter().map(|n| neighbor_from(n, &what)).collect::<Result<_, _>>()?,
+            left_boundaries: l
+                .left_boundaries
+                .iter()
+                .map(|b| boundary_from(b, &what))
+                .collect::<Result<_, _>>()?,
+            right_boundaries: l
+                .right_boundaries
+                .iter()
+                .map(|b| boundary_from(b, &what))
+                .collect::<Result<_, _>>()?,
+            left_neighbors: l
+                .left_neighbors
+                .iter()
+                .map(|n| neighbor_from(n, &what))
+                .collect::<Result<_, _>>()?,
+            right_neighbors: l
+                .right_neighbors
+                .iter()
+                .map(|n| neighbor_from(n, &what))
+                .collect::<Result<_, _>>()?,
             av2: None,
         }),
         Some(F::RoadLine(l)) => MapFeatureKind::RoadLine(RoadLine {
-            line_type: enum_or(l.r#type, RoadLineType::from_i32, || format!("{what}.road_line.type"))?,
+            line_type: enum_or(l.r#type, RoadLineType::from_i32, || {
+                format!("{what}.road_line.type")
+            })?,
             polyline: points_from(&l.polyline),
         }),
         Some(F::RoadEdge(e)) => MapFeatureKind::RoadEdge(RoadEdge {
-            edge_type: enum_or(e.r#type, RoadEdgeType::from_i32, || format!("{what}.road_edge.type"))?,
+            edge_type: enum_or(e.r#type, RoadEdgeType::from_i32, || {
+                format!("{what}.road_edge.type")
+            })?,
             polyline: points_from(&e.polyline),
         }),
         Some(F::StopSign(s)) => MapFeatureKind::StopSign(StopSign {
@@ -123,7 +151,9 @@ fn map_feature_from(f: &proto::MapFeature, index: usize) -> Result<MapFeature, S
 
 fn map_feature_to(f: &MapFeature) -> proto::MapFeature {
     use proto::FeatureData as F;
-    let polygon = |p: &[MapPoint]| proto::Polygon { polygon: points_to(p) };
+    let polygon = |p: &[MapPoint]| proto::Polygon {
+        polygon: points_to(p),
+    };
     let data = match &f.kind {
         MapFeatureKind::Lane(l) => F::Lane(proto::LaneCenter {
             speed_limit_mph: Some(l.speed_limit_mph),

@@ -16,22 +16,29 @@ pub use convert::{scenario_from_proto, scenario_to_proto};
 
 /// Decodes one TFRecord payload into a [`Scenario`]; `path`/`record` give the error context.
 pub fn decode_scenario(path: &Path, record: &Record) -> Result<Scenario> {
-    let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| SceneError::Decode {
-        path: path.to_path_buf(),
-        record: record.index,
-        offset: record.offset,
-        message: "waymo.open_dataset.Scenario",
-        detail: e.to_string(),
+    let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| {
+        let hint = if tf_example::ExampleScene::decode(path, record).is_ok() {
+            " (the record is a WOMD v1.0 tf.Example: read it as a tf.Example file)"
+        } else {
+            ""
+        };
+        SceneError::Decode {
+            path: path.to_path_buf(),
+            record: record.index,
+            offset: record.offset,
+            message: "waymo.open_dataset.Scenario",
+            detail: format!("{e}{hint}"),
+        }
     })?;
-    // A record that happens to parse as protobuf but is something else (e.g. a tf.Example)
-    // has no timestamps; catching it here gives a clearer message than a later failure.
-    if msg.timestamps_seconds.is_empty() && msg.tracks.is_empty() {
+    // A record that happens to parse as protobuf but is something else (a tf.Example parses:
+    // its field 1 reads as packed `timestamps_seconds`) lacks the id every Scenario carries.
+    if msg.scenario_id.as_deref().is_none_or(str::is_empty) || msg.timestamps_seconds.is_empty() {
         return Err(SceneError::Decode {
             path: path.to_path_buf(),
             record: record.index,
             offset: record.offset,
             message: "waymo.open_dataset.Scenario",
-            detail: "no timestamps_seconds and no tracks (is this a tf.Example file?)".into(),
+            detail: "no scenario_id or no timestamps_seconds (is this a tf.Example file?)".into(),
         });
     }
     scenario_from_proto(&msg).map_err(|what| SceneError::BadRecord {

@@ -303,9 +303,8 @@ impl ExampleScene {
                 continue;
             }
             let id = ids[a] as i32;
-            let object_type = ObjectType::from_i32(types[a] as i32).ok_or_else(|| {
-                self.error(format!("state/type[{a}] = {} is not 0..4", types[a]))
-            })?;
+            let object_type = ObjectType::from_i32(types[a] as i32)
+                .ok_or_else(|| self.error(format!("state/type[{a}] = {} is not 0..4", types[a])))?;
             let states = (0..steps)
                 .map(|s| {
                     let i = a * steps + s;
