@@ -103,7 +103,8 @@ pub fn for_each_scenario(
 ) -> Result<usize> {
     match input.kind {
         InputKind::WomdScenario => {
-            let mut reader = scene::womd::ScenarioReader::open(&input.path)?.skip_corrupt(skip_corrupt);
+            let mut reader =
+                scene::womd::ScenarioReader::open(&input.path)?.skip_corrupt(skip_corrupt);
             for s in reader.by_ref() {
                 f(s?)?;
             }
@@ -114,9 +115,11 @@ pub fn for_each_scenario(
             for ex in scene::womd::tf_example::ExampleReader::open(&input.path)? {
                 match ex.and_then(|e| e.to_scenario()) {
                     Ok(s) => f(s)?,
-                    Err(e @ (scene::SceneError::Truncated { .. }
-                    | scene::SceneError::LengthCrc { .. }
-                    | scene::SceneError::DataCrc { .. })) => return Err(e.into()),
+                    Err(
+                        e @ (scene::SceneError::Truncated { .. }
+                        | scene::SceneError::LengthCrc { .. }
+                        | scene::SceneError::DataCrc { .. }),
+                    ) => return Err(e.into()),
                     Err(e) if skip_corrupt => {
                         tracing::warn!("skipping corrupt record: {e}");
                         skipped += 1;

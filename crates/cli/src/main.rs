@@ -3,6 +3,7 @@
 
 mod commands;
 mod datasets;
+mod output;
 mod progress;
 
 use anyhow::Result;

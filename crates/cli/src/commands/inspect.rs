@@ -2,6 +2,8 @@
 
 use std::path::PathBuf;
 
+use std::fmt::Write as _;
+
 use anyhow::Result;
 use scene::summary::SceneSummary;
 use serde::Serialize;
@@ -75,52 +77,57 @@ pub fn run(args: Args) -> Result<()> {
         total,
         skipped_corrupt: skipped,
     };
+    let mut out = String::new();
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        out = serde_json::to_string_pretty(&report)? + "\n";
     } else {
         for f in &report.files {
-            println!("{} ({})", f.path, f.format);
-            print_summary(&f.summary);
+            writeln!(out, "{} ({})", f.path, f.format)?;
+            write_summary(&mut out, &f.summary)?;
             if f.skipped_corrupt > 0 {
-                println!("  skipped corrupt records: {}", f.skipped_corrupt);
+                writeln!(out, "  skipped corrupt records: {}", f.skipped_corrupt)?;
             }
         }
         if report.files.len() > 1 {
-            println!("total ({} files)", report.files.len());
-            print_summary(&report.total);
+            writeln!(out, "total ({} files)", report.files.len())?;
+            write_summary(&mut out, &report.total)?;
         }
     }
+    crate::output::print(&out)?;
     if skipped > 0 {
         eprintln!("warning: skipped {skipped} corrupt record(s)");
     }
     Ok(())
 }
 
-fn print_summary(s: &SceneSummary) {
+fn write_summary(out: &mut String, s: &SceneSummary) -> std::fmt::Result {
     let join = |m: &std::collections::BTreeMap<String, usize>| {
         m.iter()
             .map(|(k, v)| format!("{k} {v}"))
             .collect::<Vec<_>>()
             .join(", ")
     };
-    println!("  scenarios:          {}", s.scenarios);
-    println!(
+    writeln!(out, "  scenarios:          {}", s.scenarios)?;
+    writeln!(
+        out,
         "  tracks:             {} ({})",
         s.tracks,
         join(&s.tracks_by_type)
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  valid states:       {:.1} % ({} of {})",
         100.0 * s.valid_share(),
         s.valid_states,
         s.states
-    );
-    println!(
+    )?;
+    writeln!(
+        out,
         "  map features:       {} ({})",
         s.map_features,
         join(&s.map_features_by_type)
-    );
-    println!("  map points:         {}", s.map_points);
-    println!("  tracks to predict:  {}", s.tracks_to_predict);
-    println!("  signal steps:       {}", s.dynamic_map_steps);
+    )?;
+    writeln!(out, "  map points:         {}", s.map_points)?;
+    writeln!(out, "  tracks to predict:  {}", s.tracks_to_predict)?;
+    writeln!(out, "  signal steps:       {}", s.dynamic_map_steps)
 }

@@ -1,0 +1,95 @@
+//! End-to-end tests of the `redmotion` binary.
+
+use assert_cmd::Command;
+
+fn redmotion() -> Command {
+    Command::cargo_bin("redmotion").expect("binary built")
+}
+
+#[test]
+fn version_and_help() {
+    let out = redmotion().arg("--version").assert().success();
+    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(text.starts_with("redmotion "), "{text}");
+    let out = redmotion().args(["inspect", "--help"]).assert().success();
+    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(
+        text.contains("--skip-corrupt") && text.contains("--json"),
+        "{text}"
+    );
+}
+
+#[test]
+fn inspect_real_files_as_json() {
+    let womd = testdata::require_shared!("data/womd");
+    let av2 = testdata::require_shared!("data/av2");
+    let out = redmotion()
+        .args(["inspect", "--json"])
+        .arg(&womd)
+        .arg(&av2)
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    let files = v["files"].as_array().unwrap();
+    assert_eq!(files.len(), 4);
+    let by_format = |f: &str| files.iter().filter(|x| x["format"] == f).count();
+    assert_eq!(by_format("womd-scenario"), 2);
+    assert_eq!(by_format("womd-tf-example"), 1);
+    assert_eq!(by_format("av2"), 1);
+    assert_eq!(v["total"]["scenarios"], 4);
+    // 83 + 257 + 128 + 58 tracks.
+    assert_eq!(v["total"]["tracks"], 526);
+    let scen = files
+        .iter()
+        .find(|f| f["scenario_ids"][0] == "637f20cafde22ff8")
+        .unwrap();
+    assert_eq!(scen["map_features"], 301);
+    assert_eq!(scen["tracks_to_predict"], 3);
+}
+
+#[test]
+fn corrupt_input_fails_with_location_and_skip_corrupt_recovers() {
+    let src = testdata::require_shared!("data/womd/motion_data_one_scenario.tfrecord");
+    let dir = testdata::temp_dir("cli-corrupt");
+    // Two copies of the record, the second with a flipped payload byte: a data CRC error.
+    let one = std::fs::read(&src).unwrap();
+    let mut bytes = one.clone();
+    bytes.extend_from_slice(&one);
+    let at = one.len() + 100;
+    bytes[at] ^= 0xff;
+    let bad = dir.join("bad.tfrecord");
+    std::fs::write(&bad, &bytes).unwrap();
+    let out = redmotion().arg("inspect").arg(&bad).assert().failure();
+    let err = String::from_utf8(out.get_output().stderr.clone()).unwrap();
+    assert!(
+        err.contains("bad.tfrecord")
+            && err.contains("record 1")
+            && err.contains(&format!("byte {}", one.len())),
+        "{err}"
+    );
+
+    // A well-framed record that is not a Scenario is skipped and counted with --skip-corrupt.
+    let mut mixed = one.clone();
+    mixed.extend(scene::tfrecord::encode_records([&[0x0fu8, 0xff][..]]));
+    let path = dir.join("mixed.tfrecord");
+    std::fs::write(&path, &mixed).unwrap();
+    redmotion().arg("inspect").arg(&path).assert().failure();
+    let out = redmotion()
+        .args(["inspect", "--json", "--skip-corrupt"])
+        .arg(&path)
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&out.get_output().stdout).unwrap();
+    assert_eq!(v["skipped_corrupt"], 1);
+    assert_eq!(v["total"]["scenarios"], 1);
+}
+
+#[test]
+fn missing_input_is_an_error() {
+    let out = redmotion()
+        .args(["inspect", "/nonexistent/shards-*"])
+        .assert()
+        .failure();
+    let err = String::from_utf8(out.get_output().stderr.clone()).unwrap();
+    assert!(err.contains("no input files match"), "{err}");
+}
