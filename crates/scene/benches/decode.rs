@@ -37,9 +37,12 @@ fn decode_examples(bytes: &[u8]) -> usize {
         .sum()
 }
 
+/// (benchmark name, file under `../shared`, decoder returning the number of tracks).
+type Case = (&'static str, &'static str, fn(&[u8]) -> usize);
+
 fn bench(c: &mut Criterion) {
     let threads = rayon::current_num_threads();
-    let cases: [(&str, &str, fn(&[u8]) -> usize); 3] = [
+    let cases: [Case; 3] = [
         (
             "womd_scenario_637f",
             "data/womd/motion_data_one_scenario.tfrecord",

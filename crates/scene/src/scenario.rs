@@ -284,6 +284,9 @@ pub struct MapFeature {
 }
 
 /// The kinds of map features (WOMD `MapFeature.feature_data`, plus AV2 drivable areas).
+// Lanes are both the largest and by far the most common variant, so boxing them would add an
+// allocation per feature and save nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum MapFeatureKind {
     Lane(LaneCenter),

@@ -33,11 +33,11 @@ mod wire {
     #[derive(Clone, PartialEq, prost::Oneof)]
     pub enum Kind {
         #[prost(message, tag = "1")]
-        BytesList(BytesList),
+        Bytes(BytesList),
         #[prost(message, tag = "2")]
-        FloatList(FloatList),
+        Float(FloatList),
         #[prost(message, tag = "3")]
-        Int64List(Int64List),
+        Int64(Int64List),
     }
     #[derive(Clone, PartialEq, prost::Message)]
     pub struct BytesList {
@@ -116,9 +116,9 @@ impl ExampleScene {
         let mut features = BTreeMap::new();
         for (key, f) in ex.features.unwrap_or_default().feature {
             let values = match f.kind {
-                Some(wire::Kind::BytesList(b)) => FeatureValues::Bytes(b.value),
-                Some(wire::Kind::FloatList(v)) => FeatureValues::Float(v.value),
-                Some(wire::Kind::Int64List(v)) => FeatureValues::Int64(v.value),
+                Some(wire::Kind::Bytes(b)) => FeatureValues::Bytes(b.value),
+                Some(wire::Kind::Float(v)) => FeatureValues::Float(v.value),
+                Some(wire::Kind::Int64(v)) => FeatureValues::Int64(v.value),
                 // An empty Feature carries no list at all; keep it as an empty float list.
                 None => FeatureValues::Float(Vec::new()),
             };

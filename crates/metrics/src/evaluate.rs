@@ -1,0 +1,384 @@
+//! Entry points for the CLI and for training code: evaluate WOMD submissions against scenario
+//! shards (streaming, all cores, bounded memory), validate submissions, evaluate AV2
+//! submissions, and the same on in-memory scenarios and predictions.
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use scene::Scenario;
+
+use crate::av2_metrics::{Av2Report, Av2ScenarioMetrics};
+use crate::config::MotionMetricsConfig;
+use crate::error::{MetricsError, Result};
+use crate::ground_truth::GtScenario;
+use crate::prediction::ScenarioPrediction;
+use crate::report::WomdReport;
+use crate::submission::av2_parquet::{Av2SubmissionRow, read_av2_submission};
+use crate::submission::womd_file::{predictions_from_submission, read_submission};
+use crate::validate::{ScenarioRequirements, ValidationReport, validate};
+use crate::womd::WomdAccumulator;
+
+/// Scenarios evaluated together by the thread pool while a shard is being read: large enough to
+/// keep all cores busy, small enough to bound memory (WOMD scenarios are ~1 MB each).
+const SCENARIO_BATCH: usize = 32;
+
+/// Checks that a scenario's prediction covers exactly its tracks_to_predict objects (the
+/// official `ValidatePredictions`), then adds it.
+fn add_checked(
+    acc: &mut WomdAccumulator,
+    scenario: &Scenario,
+    prediction: &ScenarioPrediction,
+) -> Result<()> {
+    let required: HashSet<i32> = ScenarioRequirements::from_scenario(scenario)
+        .required_ids
+        .into_iter()
+        .collect();
+    let predicted: HashSet<i32> = prediction
+        .groups
+        .iter()
+        .flat_map(|g| {
+            g.modes
+                .iter()
+                .flat_map(|m| m.agents.iter().map(|a| a.object_id))
+        })
+        .collect();
+    if let Some(missing) = required.difference(&predicted).min() {
+        return Err(MetricsError::Prediction {
+            scenario_id: scenario.id.clone(),
+            object_id: Some(*missing),
+            what: "tracks_to_predict object has no prediction".into(),
+        });
+    }
+    let gt = GtScenario::from_scene(scenario);
+    acc.add_scenario(&gt, prediction)
+}
+
+fn index_predictions(
+    predictions: &[ScenarioPrediction],
+) -> Result<HashMap<&str, &ScenarioPrediction>> {
+    let mut by_id = HashMap::with_capacity(predictions.len());
+    for p in predictions {
+        if by_id.insert(p.scenario_id.as_str(), p).is_some() {
+            return Err(MetricsError::Prediction {
+                scenario_id: p.scenario_id.clone(),
+                object_id: None,
+                what: "scenario appears more than once in the predictions".into(),
+            });
+        }
+    }
+    Ok(by_id)
+}
+
+fn not_found(predictions: &[ScenarioPrediction], seen: &HashSet<String>) -> Result<()> {
+    match predictions.iter().find(|p| !seen.contains(&p.scenario_id)) {
+        Some(p) => Err(MetricsError::Prediction {
+            scenario_id: p.scenario_id.clone(),
+            object_id: None,
+            what: "scenario of the predictions is not in the ground truth".into(),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// WOMD metrics of in-memory predictions against in-memory scenarios. Only scenarios named in
+/// `predictions` are evaluated (as the official code does); each must be among `scenarios`.
+pub fn evaluate_predictions(
+    config: &MotionMetricsConfig,
+    scenarios: &[Scenario],
+    predictions: &[ScenarioPrediction],
+) -> Result<WomdReport> {
+    config.validate()?;
+    let by_id = index_predictions(predictions)?;
+    let acc = scenarios
+        .par_iter()
+        .filter_map(|s| by_id.get(s.id.as_str()).map(|p| (s, *p)))
+        .try_fold(
+            || WomdAccumulator::new(config.clone()),
+            |mut acc, (s, p)| add_checked(&mut acc, s, p).map(|_| acc),
+        )
+        .try_reduce(
+            || WomdAccumulator::new(config.clone()),
+            |mut a, b| {
+                a.merge(&b);
+                Ok(a)
+            },
+        )?;
+    let seen: HashSet<String> = scenarios.iter().map(|s| s.id.clone()).collect();
+    not_found(predictions, &seen)?;
+    Ok(WomdReport::from_accumulator(&acc))
+}
+
+/// Opens one shard as a stream of decoded items.
+type OpenShard<'a, I> = dyn Fn(&Path) -> Result<Box<dyn Iterator<Item = Result<I>>>> + Sync + 'a;
+
+/// Streams the items of all shards through `f` with bounded memory: shards in parallel, and
+/// within a shard batches of items in parallel. Returns every scenario id seen.
+#[allow(clippy::too_many_arguments)]
+fn stream_shards<I: Send + Sync, T: Send>(
+    shards: &[PathBuf],
+    open: &OpenShard<'_, I>,
+    id_of: fn(&I) -> &str,
+    wanted: &(dyn Fn(&str) -> bool + Sync),
+    identity: &(dyn Fn() -> T + Sync),
+    f: &(dyn Fn(&mut T, &I) -> Result<()> + Sync),
+    merge: &(dyn Fn(&mut T, T) + Sync),
+) -> Result<(T, Vec<String>)> {
+    let parts: Vec<(T, Vec<String>)> = shards
+        .par_iter()
+        .map(|shard| -> Result<(T, Vec<String>)> {
+            let mut acc = identity();
+            let mut seen = Vec::new();
+            let mut batch: Vec<I> = Vec::with_capacity(SCENARIO_BATCH);
+            let run = |acc: &mut T, batch: &mut Vec<I>| -> Result<()> {
+                let part = batch
+                    .par_iter()
+                    .try_fold(identity, |mut a, s| f(&mut a, s).map(|_| a))
+                    .try_reduce(identity, |mut a, b| {
+                        merge(&mut a, b);
+                        Ok(a)
+                    })?;
+                merge(acc, part);
+                batch.clear();
+                Ok(())
+            };
+            for item in open(shard)? {
+                let item = item?;
+                seen.push(id_of(&item).to_string());
+                if wanted(id_of(&item)) {
+                    batch.push(item);
+                    if batch.len() == SCENARIO_BATCH {
+                        run(&mut acc, &mut batch)?;
+                    }
+                }
+            }
+            run(&mut acc, &mut batch)?;
+            Ok((acc, seen))
+        })
+        .collect::<Result<_>>()?;
+    let mut total = identity();
+    let mut seen = Vec::new();
+    for (part, ids) in parts {
+        merge(&mut total, part);
+        seen.extend(ids);
+    }
+    Ok((total, seen))
+}
+
+/// Full scene-model scenarios of a WOMD shard.
+fn open_scenarios(path: &Path) -> Result<Box<dyn Iterator<Item = Result<Scenario>>>> {
+    let reader = scene::womd::ScenarioReader::open(path)?;
+    Ok(Box::new(reader.map(|r| r.map_err(MetricsError::from))))
+}
+
+/// Only the metric-relevant ground truth of a WOMD shard (map features are skipped unparsed).
+fn open_ground_truth(path: &Path) -> Result<Box<dyn Iterator<Item = Result<GtScenario>>>> {
+    let reader = scene::tfrecord::RecordReader::open(path)?;
+    let path = path.to_path_buf();
+    Ok(Box::new(reader.map(move |r| {
+        let record = r?;
+        GtScenario::decode_record(
+            &record.data,
+            &format!("{} record {}", path.display(), record.index),
+        )
+    })))
+}
+
+/// Checks the required ids of streamed ground truth, then adds it.
+fn add_gt_checked(
+    acc: &mut WomdAccumulator,
+    gt: &GtScenario,
+    prediction: &ScenarioPrediction,
+) -> Result<()> {
+    let predicted: HashSet<i32> = prediction
+        .groups
+        .iter()
+        .flat_map(|g| {
+            g.modes
+                .iter()
+                .flat_map(|m| m.agents.iter().map(|a| a.object_id))
+        })
+        .collect();
+    if let Some(missing) = gt
+        .required_ids()
+        .into_iter()
+        .find(|id| !predicted.contains(id))
+    {
+        return Err(MetricsError::Prediction {
+            scenario_id: gt.scenario_id.clone(),
+            object_id: Some(missing),
+            what: "tracks_to_predict object has no prediction".into(),
+        });
+    }
+    acc.add_scenario(gt, prediction)
+}
+
+/// WOMD metrics of a submission file (`.binproto`/`.bin` or `.tar.gz`) against WOMD Scenario
+/// TFRecords (`scenario_paths`: files, directories or globs). Only the scenarios named in the
+/// submission are evaluated; one of them missing from the ground truth is an error.
+pub fn evaluate_womd(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+) -> Result<WomdReport> {
+    config.validate()?;
+    let loaded = read_submission(submission)?;
+    let predictions = predictions_from_submission(&loaded.submission)?;
+    let by_id = index_predictions(&predictions)?;
+    let shards = scene::inputs::expand(scenario_paths)?;
+    let (acc, seen) = stream_shards(
+        &shards,
+        &open_ground_truth,
+        |g: &GtScenario| g.scenario_id.as_str(),
+        &|id| by_id.contains_key(id),
+        &|| WomdAccumulator::new(config.clone()),
+        &|acc, g| add_gt_checked(acc, g, by_id[g.scenario_id.as_str()]),
+        &|a, b| a.merge(&b),
+    )?;
+    let seen: HashSet<String> = seen.into_iter().collect();
+    not_found(&predictions, &seen)?;
+    Ok(WomdReport::from_accumulator(&acc))
+}
+
+/// Validates a submission file against WOMD Scenario TFRecords (files, directories or globs).
+/// Problems of the submission are in the report (never an `Err`); `Err` means the inputs could
+/// not be read.
+pub fn validate_submission(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+) -> Result<ValidationReport> {
+    config.validate()?;
+    let loaded = read_submission(submission)?;
+    let shards = scene::inputs::expand(scenario_paths)?;
+    let (requirements, _) = stream_shards(
+        &shards,
+        &open_scenarios,
+        |s: &Scenario| s.id.as_str(),
+        &|_| true,
+        &Vec::new,
+        &|v: &mut Vec<ScenarioRequirements>, s| {
+            v.push(ScenarioRequirements::from_scenario(s));
+            Ok(())
+        },
+        &|a, mut b| a.append(&mut b),
+    )?;
+    Ok(validate(
+        config,
+        &requirements,
+        &loaded.submission,
+        &loaded.shards_with_other_header,
+    ))
+}
+
+/// The focal track's ground-truth future (timesteps after the current one) of an AV2 scenario.
+fn av2_focal_future(s: &Scenario) -> Result<(String, Vec<[f64; 2]>)> {
+    let gt_err = |what: String| MetricsError::GroundTruth {
+        scenario_id: s.id.clone(),
+        what,
+    };
+    let focal_id = s
+        .av2
+        .as_ref()
+        .map(|a| a.focal_track_id.clone())
+        .ok_or_else(|| gt_err("not an AV2 scenario (no focal_track_id)".into()))?;
+    let track = s
+        .tracks
+        .iter()
+        .find(|t| t.av2.as_ref().is_some_and(|a| a.track_id == focal_id))
+        .ok_or_else(|| gt_err(format!("focal track {focal_id} not among the tracks")))?;
+    let future = &track.states[(s.current_time_index + 1).min(track.states.len())..];
+    if future.is_empty() {
+        return Err(gt_err(format!(
+            "focal track {focal_id} has no future states"
+        )));
+    }
+    if let Some(i) = future.iter().position(|st| !st.valid) {
+        return Err(gt_err(format!(
+            "focal track {focal_id} is not observed at timestep {}",
+            s.current_time_index + 1 + i
+        )));
+    }
+    Ok((
+        focal_id,
+        future.iter().map(|st| [st.center_x, st.center_y]).collect(),
+    ))
+}
+
+/// AV2 metrics of in-memory submission rows against in-memory scenarios. Every scenario named in
+/// the rows is evaluated (in first-appearance order); rows must name the scenario's focal track.
+pub fn evaluate_av2_predictions(
+    scenarios: &[Scenario],
+    rows: &[Av2SubmissionRow],
+) -> Result<Av2Report> {
+    let mut order: Vec<&str> = Vec::new();
+    let mut modes: HashMap<&str, Vec<&Av2SubmissionRow>> = HashMap::new();
+    for r in rows {
+        let e = modes.entry(r.scenario_id.as_str()).or_default();
+        if e.is_empty() {
+            order.push(r.scenario_id.as_str());
+        }
+        e.push(r);
+    }
+    let by_id: HashMap<&str, &Scenario> = scenarios.iter().map(|s| (s.id.as_str(), s)).collect();
+    let per_scenario = order
+        .par_iter()
+        .map(|sid| {
+            let s = by_id.get(sid).ok_or_else(|| MetricsError::Prediction {
+                scenario_id: sid.to_string(),
+                object_id: None,
+                what: "scenario of the submission is not in the ground truth".into(),
+            })?;
+            let (focal, gt) = av2_focal_future(s)?;
+            let rows = &modes[sid];
+            if let Some(r) = rows.iter().find(|r| r.track_id != focal) {
+                return Err(MetricsError::Prediction {
+                    scenario_id: sid.to_string(),
+                    object_id: None,
+                    what: format!(
+                        "row for track {} but the focal track is {focal}",
+                        r.track_id
+                    ),
+                });
+            }
+            let m: Vec<(f64, Vec<[f64; 2]>)> = rows
+                .iter()
+                .map(|r| {
+                    let pts = r
+                        .predicted_trajectory_x
+                        .iter()
+                        .zip(&r.predicted_trajectory_y)
+                        .map(|(x, y)| [*x, *y])
+                        .collect::<Vec<_>>();
+                    if r.predicted_trajectory_x.len() != r.predicted_trajectory_y.len() {
+                        return Err(MetricsError::Prediction {
+                            scenario_id: sid.to_string(),
+                            object_id: None,
+                            what: format!(
+                                "{} x and {} y values in one row",
+                                r.predicted_trajectory_x.len(),
+                                r.predicted_trajectory_y.len()
+                            ),
+                        });
+                    }
+                    Ok((r.probability, pts))
+                })
+                .collect::<Result<_>>()?;
+            Av2ScenarioMetrics::compute(sid, &focal, &gt, &m)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Av2Report::from_scenarios(per_scenario))
+}
+
+/// AV2 metrics of a submission parquet against scenario folders (each holding
+/// `scenario_<id>.parquet`). Every scenario of the submission must be among the folders.
+pub fn evaluate_av2(scenario_dirs: &[PathBuf], submission_parquet: &Path) -> Result<Av2Report> {
+    let rows = read_av2_submission(submission_parquet)?;
+    let wanted: HashSet<&str> = rows.iter().map(|r| r.scenario_id.as_str()).collect();
+    let scenarios: Vec<Scenario> = scenario_dirs
+        .par_iter()
+        .map(|d| av2::read_scenario_dir(d).map_err(MetricsError::from))
+        .filter(|s| s.as_ref().map_or(true, |s| wanted.contains(s.id.as_str())))
+        .collect::<Result<_>>()?;
+    evaluate_av2_predictions(&scenarios, &rows)
+}

@@ -1,0 +1,40 @@
+//! Motion-prediction metrics without TensorFlow, equal to the official implementations.
+//!
+//! - WOMD ([`womd`], [`report`]): minADE, minFDE, miss rate, overlap rate, mAP and soft mAP per
+//!   object type × measurement step, as the official `motion_metrics` op computes them
+//!   (float32 ground truth, only the first `max_predictions` trajectories, ...).
+//! - [`trajectory_type`]: the official trajectory classification (mAP buckets), public for
+//!   reporting the mix of a data set.
+//! - AV2 ([`av2_metrics`]): minADE_k (both conventions), minFDE_k, MR_k, brier-minFDE_k.
+//! - [`l5kit`]: per-sample minADE/minFDE/NLL of the paper's Table 1 protocol.
+//! - [`mpa`]: MPA confidence rescoring.
+//! - [`submission`]: WOMD submission protos, `.binproto` and `.tar.gz` files; AV2 parquet.
+//! - [`validate`]: the submission validator.
+//! - [`evaluate`]: file-level and in-memory entry points for the CLI and training code.
+
+pub mod av2_metrics;
+pub mod average_precision;
+pub mod config;
+pub mod error;
+pub mod evaluate;
+pub mod geometry;
+pub mod ground_truth;
+pub mod l5kit;
+pub mod mpa;
+pub mod prediction;
+pub mod report;
+pub mod submission;
+pub mod trajectory_type;
+pub mod validate;
+pub mod womd;
+
+pub use config::{MotionMetricsConfig, StepConfig};
+pub use error::{MetricsError, Result};
+pub use evaluate::{
+    evaluate_av2, evaluate_av2_predictions, evaluate_predictions, evaluate_womd,
+    validate_submission,
+};
+pub use prediction::{AgentTrajectory, JointMode, PredictionGroup, ScenarioPrediction};
+pub use report::WomdReport;
+pub use trajectory_type::{TrajectoryType, classify_track};
+pub use validate::{Problem, ProblemKind, Severity, ValidationReport};
