@@ -1,0 +1,87 @@
+//! `redmotion features --variant a INPUT --out DIR [--augment-seed S]` as a library function:
+//! writes one safetensors file per sample with the fixture names and layout (README 2.1), so
+//! that the output can be compared with the reference or read by other tools.
+
+use std::path::{Path, PathBuf};
+
+use scene::womd::tf_example::ExampleReader;
+
+use crate::a::example::ExampleArrays;
+use crate::a::sample::{AOptions, a_samples};
+use crate::error::{FeatureError, Result};
+
+/// What [`write_features`] wrote.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ExportSummary {
+    /// Input shards read.
+    pub shards: usize,
+    /// Scenes read.
+    pub scenes: usize,
+    /// Samples (files) written.
+    pub samples: usize,
+    /// Scenes that produced no sample (no valid target).
+    pub scenes_without_samples: usize,
+    /// Every file written, in order.
+    pub files: Vec<PathBuf>,
+}
+
+/// Variant A export: for every WOMD v1.0 `tf.Example` record of `input` (a file, directory or
+/// glob; see `scene::inputs::expand`), writes `out_dir/<scenario_id>/agent_obj<object_id>.safetensors`.
+/// With `augment_seed` the RBT view B tensors (`env_pos_b`, `env_pos_b_padded`, `rbt_angle_deg`,
+/// `rbt_shift_xy`) are added, drawn deterministically per (seed, scenario, sample).
+pub fn write_features_a(input: &Path, out_dir: &Path, options: &AOptions) -> Result<ExportSummary> {
+    let shards = scene::inputs::expand(&[input])?;
+    let mut summary = ExportSummary {
+        shards: shards.len(),
+        ..Default::default()
+    };
+    for shard in &shards {
+        for ex in ExampleReader::open(shard)? {
+            let ex = ex?;
+            let arrays = ExampleArrays::from_example(&ex)?;
+            let samples = a_samples(&arrays, options)?;
+            summary.scenes += 1;
+            if samples.is_empty() {
+                summary.scenes_without_samples += 1;
+                continue;
+            }
+            let dir = out_dir.join(safe_name(&arrays.scenario_id));
+            std::fs::create_dir_all(&dir).map_err(|e| FeatureError::io(&dir, e))?;
+            for s in &samples {
+                let path = dir.join(s.file_name());
+                s.to_tensor_file(options.tokens.max_len).write(&path)?;
+                summary.files.push(path);
+                summary.samples += 1;
+            }
+        }
+    }
+    Ok(summary)
+}
+
+/// Convenience wrapper with the reference options and an optional augmentation seed.
+pub fn write_features(
+    input: &Path,
+    out_dir: &Path,
+    augment_seed: Option<u64>,
+) -> Result<ExportSummary> {
+    let options = AOptions {
+        augment_seed,
+        ..Default::default()
+    };
+    write_features_a(input, out_dir, &options)
+}
+
+/// A scenario id usable as a directory name (ids are hex in WOMD; anything else is replaced).
+fn safe_name(id: &str) -> String {
+    let s: String = id
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() { "_".into() } else { s }
+}

@@ -1,0 +1,23 @@
+//! Model inputs for both RedMotion variants, equal to the reference preprocessing.
+//!
+//! - [`a`]: variant A (mlp-dec / RBT): WOMD v1.0 `tf.Example` -> `vector_data` -> tokens.
+//! - [`b`]: variant B (tra-dec, HPTR pipeline): `Scenario` -> packed scene -> agent-centric
+//!   inputs.
+//! - [`frame`]: the agent-centric frame and the transform of predictions back to world.
+//! - [`tensor`]: plain arrays and safetensors files (fixture layout).
+//! - [`export`]: the `redmotion features` command as a library function.
+//! - [`stream`]: multi-threaded sample stream with a shuffle buffer for training.
+//!
+//! No ML dependency: outputs are plain `Vec` + shape arrays.
+
+pub mod a;
+pub mod b;
+pub mod error;
+pub mod export;
+pub mod f16round;
+pub mod frame;
+pub mod rng;
+pub mod stream;
+pub mod tensor;
+
+pub use error::{FeatureError, Result};

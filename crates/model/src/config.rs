@@ -1,0 +1,365 @@
+//! serde/TOML configurations with presets.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+
+/// Which pre-training projector model A carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Projector {
+    /// None (a pure fine-tuning model).
+    None,
+    /// mean-ag: per-RED-token channel mean and unbiased variance (2·n_red inputs).
+    MeanVar,
+    /// learned-ag: `learn_reduction_feats` per RED token, flattened (16·n_red inputs).
+    Learned,
+}
+
+/// Model A (`RedMotionCrossFusion`, mlp-dec) hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelAConfig {
+    /// Model width d (128).
+    pub dim: usize,
+    /// Block-local attention window (16).
+    pub window: usize,
+    /// Local transformer layers (6).
+    pub env_layers: usize,
+    /// Local transformer FFN width (2048).
+    pub env_ffn: usize,
+    /// Parallel (RED) decoder layers (6).
+    pub decoder_layers: usize,
+    /// Parallel decoder heads (8).
+    pub decoder_heads: usize,
+    /// Parallel decoder FFN width (512).
+    pub decoder_ffn: usize,
+    /// Number of RED tokens (100).
+    pub red_tokens: usize,
+    /// Learned positional part of each RED query (10 channels).
+    pub red_pos_dim: usize,
+    /// Trajectory encoder layers (6).
+    pub traj_layers: usize,
+    /// Trajectory encoder heads (8).
+    pub traj_heads: usize,
+    /// Trajectory encoder FFN width (512).
+    pub traj_ffn: usize,
+    /// History steps (11).
+    pub history: usize,
+    /// Local fusion layers (6).
+    pub fusion_layers: usize,
+    /// Local fusion heads (8).
+    pub fusion_heads: usize,
+    /// Local fusion FFN width (1024).
+    pub fusion_ffn: usize,
+    /// CrossTransformer depth (6).
+    pub cross_depth: usize,
+    /// CrossTransformer heads (8).
+    pub cross_heads: usize,
+    /// Trajectory proposals K (6).
+    pub proposals: usize,
+    /// Prediction horizon H in 10 Hz steps (80).
+    pub horizon: usize,
+    /// Subsampling r: H/r points at steps r-1, 2r-1, ... (1).
+    pub subsampling: usize,
+    /// Predict only steps 29, 49, 79 (false).
+    pub pred_3_points: bool,
+    /// Position normalisation (50 m).
+    pub max_dist: f32,
+    /// Pre-training projector carried by the checkpoint.
+    pub projector: Projector,
+    /// Projector hidden width (4096).
+    pub projector_hidden: usize,
+    /// Projector output width (512).
+    pub z_dim: usize,
+    /// Width of `learn_reduction_feats` (16).
+    pub learned_feats: usize,
+    /// Reproduce the reference's inverted RED cross-attention mask (RED tokens attend only to
+    /// padding; NaN for a sample without padding). Default off.
+    #[serde(default)]
+    pub legacy_inverted_red_mask: bool,
+}
+
+impl ModelAConfig {
+    /// The paper / checkpoint configuration (K = 6, H = 80, mean-var projector).
+    pub fn paper_a() -> Self {
+        Self {
+            dim: 128,
+            window: 16,
+            env_layers: 6,
+            env_ffn: 2048,
+            decoder_layers: 6,
+            decoder_heads: 8,
+            decoder_ffn: 512,
+            red_tokens: 100,
+            red_pos_dim: 10,
+            traj_layers: 6,
+            traj_heads: 8,
+            traj_ffn: 512,
+            history: 11,
+            fusion_layers: 6,
+            fusion_heads: 8,
+            fusion_ffn: 1024,
+            cross_depth: 6,
+            cross_heads: 8,
+            proposals: 6,
+            horizon: 80,
+            subsampling: 1,
+            pred_3_points: false,
+            max_dist: 50.0,
+            projector: Projector::MeanVar,
+            projector_hidden: 4096,
+            z_dim: 512,
+            learned_feats: 16,
+            legacy_inverted_red_mask: false,
+        }
+    }
+
+    /// A tiny configuration for fast tests.
+    pub fn small_a() -> Self {
+        Self {
+            dim: 32,
+            window: 4,
+            env_layers: 1,
+            env_ffn: 64,
+            decoder_layers: 1,
+            decoder_heads: 2,
+            decoder_ffn: 64,
+            red_tokens: 8,
+            red_pos_dim: 4,
+            traj_layers: 1,
+            traj_heads: 2,
+            traj_ffn: 64,
+            history: 11,
+            fusion_layers: 1,
+            fusion_heads: 2,
+            fusion_ffn: 64,
+            cross_depth: 1,
+            cross_heads: 2,
+            proposals: 3,
+            horizon: 10,
+            subsampling: 1,
+            pred_3_points: false,
+            max_dist: 50.0,
+            projector: Projector::MeanVar,
+            projector_hidden: 32,
+            z_dim: 16,
+            learned_feats: 4,
+            legacy_inverted_red_mask: false,
+        }
+    }
+
+    /// Predicted points per proposal.
+    pub fn n_points(&self) -> usize {
+        if self.pred_3_points {
+            3
+        } else {
+            self.horizon / self.subsampling.max(1)
+        }
+    }
+
+    /// Check internal consistency.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(ModelError::Config(m.to_string()));
+        if self.dim == 0 || self.window == 0 || self.proposals == 0 || self.horizon == 0 {
+            return bad("dim, window, proposals and horizon must be > 0");
+        }
+        if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
+            return bad("subsampling must divide the horizon");
+        }
+        if self.red_pos_dim >= self.dim {
+            return bad("red_pos_dim must be smaller than dim");
+        }
+        for (name, h) in [
+            ("decoder_heads", self.decoder_heads),
+            ("traj_heads", self.traj_heads),
+            ("fusion_heads", self.fusion_heads),
+            ("cross_heads", self.cross_heads),
+        ] {
+            if h == 0 || !self.dim.is_multiple_of(h) {
+                return Err(ModelError::Config(format!("{name} must divide dim")));
+            }
+        }
+        if self.pred_3_points && self.horizon < 80 {
+            return bad("pred_3_points needs horizon 80");
+        }
+        Ok(())
+    }
+}
+
+/// Model B (future-motion `RedMotion`, tra-dec) hyper-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelBConfig {
+    /// Hidden width (128).
+    pub hidden: usize,
+    /// Agent attribute width (26).
+    pub agent_attr: usize,
+    /// Map node attribute width (38).
+    pub map_attr: usize,
+    /// Traffic-light attribute width (23).
+    pub tl_attr: usize,
+    /// History steps (11).
+    pub history: usize,
+    /// Nodes per polyline (20).
+    pub pl_nodes: usize,
+    /// HPTR heads (4).
+    pub tf_heads: usize,
+    /// Trajectory-encoder blocks (3).
+    pub traj_blocks: usize,
+    /// Local encoder blocks (3).
+    pub local_blocks: usize,
+    /// LocalMHA heads (8).
+    pub local_heads: usize,
+    /// LocalMHA window (16).
+    pub local_window: usize,
+    /// GEGLU inner width (341).
+    pub geglu_inner: usize,
+    /// RED tokens (100).
+    pub red_tokens: usize,
+    /// RED decoder layers (3).
+    pub red_layers: usize,
+    /// CrossTransformer depth (3).
+    pub cross_depth: usize,
+    /// CrossTransformer heads (8).
+    pub cross_heads: usize,
+    /// Latent queries (192).
+    pub latents: usize,
+    /// Latent self-attention layers (6).
+    pub latent_self_layers: usize,
+    /// Anchor decoder layers (8).
+    pub anchor_layers: usize,
+    /// Proposals K (6).
+    pub proposals: usize,
+    /// Future steps predicted (80).
+    pub horizon: usize,
+    /// Prediction subsampling r (predict horizon/r steps, linearly upsampled) (1).
+    pub subsampling: usize,
+}
+
+impl ModelBConfig {
+    /// `ac_red_motion.yaml` (tra-dec) as the fixtures use it.
+    pub fn tra_dec_b() -> Self {
+        Self {
+            hidden: 128,
+            agent_attr: 26,
+            map_attr: 38,
+            tl_attr: 23,
+            history: 11,
+            pl_nodes: 20,
+            tf_heads: 4,
+            traj_blocks: 3,
+            local_blocks: 3,
+            local_heads: 8,
+            local_window: 16,
+            geglu_inner: 341,
+            red_tokens: 100,
+            red_layers: 3,
+            cross_depth: 3,
+            cross_heads: 8,
+            latents: 192,
+            latent_self_layers: 6,
+            anchor_layers: 8,
+            proposals: 6,
+            horizon: 80,
+            subsampling: 1,
+        }
+    }
+
+    /// A tiny configuration for fast tests.
+    pub fn small_b() -> Self {
+        Self {
+            hidden: 32,
+            agent_attr: 26,
+            map_attr: 38,
+            tl_attr: 23,
+            history: 11,
+            pl_nodes: 20,
+            tf_heads: 2,
+            traj_blocks: 1,
+            local_blocks: 1,
+            local_heads: 4,
+            local_window: 4,
+            geglu_inner: 40,
+            red_tokens: 8,
+            red_layers: 1,
+            cross_depth: 1,
+            cross_heads: 2,
+            latents: 8,
+            latent_self_layers: 1,
+            anchor_layers: 1,
+            proposals: 3,
+            horizon: 10,
+            subsampling: 1,
+        }
+    }
+
+    /// Steps the head predicts before upsampling.
+    pub fn n_pred_steps(&self) -> usize {
+        self.horizon / self.subsampling.max(1)
+    }
+
+    /// Check internal consistency.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(ModelError::Config(m.to_string()));
+        if self.hidden == 0 || self.proposals == 0 || self.horizon == 0 || self.local_window == 0 {
+            return bad("hidden, proposals, horizon and local_window must be > 0");
+        }
+        if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
+            return bad("subsampling must divide the horizon");
+        }
+        for (name, h) in [
+            ("tf_heads", self.tf_heads),
+            ("local_heads", self.local_heads),
+            ("cross_heads", self.cross_heads),
+        ] {
+            if h == 0 || !self.hidden.is_multiple_of(h) {
+                return Err(ModelError::Config(format!("{name} must divide hidden")));
+            }
+        }
+        if !(self.hidden / self.local_heads).is_multiple_of(2) {
+            return bad("LocalMHA head width must be even (rotary)");
+        }
+        Ok(())
+    }
+}
+
+/// Either variant's configuration, as a TOML document `variant = "a" | "b"` plus the fields.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "variant", rename_all = "lowercase")]
+pub enum ModelConfig {
+    /// Model A.
+    A(ModelAConfig),
+    /// Model B.
+    B(ModelBConfig),
+}
+
+impl ModelConfig {
+    /// A named preset: `paper-a`, `tra-dec-b`, `small-a`, `small-b`.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper-a" => Ok(Self::A(ModelAConfig::paper_a())),
+            "small-a" => Ok(Self::A(ModelAConfig::small_a())),
+            "tra-dec-b" => Ok(Self::B(ModelBConfig::tra_dec_b())),
+            "small-b" => Ok(Self::B(ModelBConfig::small_b())),
+            other => Err(ModelError::Config(format!(
+                "unknown preset `{other}` (paper-a, tra-dec-b, small-a, small-b)"
+            ))),
+        }
+    }
+
+    /// Parse TOML.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let c: Self = toml::from_str(text).map_err(|e| ModelError::Config(e.to_string()))?;
+        match &c {
+            Self::A(a) => a.validate()?,
+            Self::B(b) => b.validate()?,
+        }
+        Ok(c)
+    }
+
+    /// Serialise to TOML.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self).map_err(|e| ModelError::Config(e.to_string()))
+    }
+}

@@ -1,0 +1,314 @@
+//! Plain-array model inputs (no ML types), so that a feature crate can fill them without
+//! depending on burn. The single conversion into device tensors lives next to each model
+//! ([`ModelAInputs::to_batch`](crate::model_a), [`ModelBInputs::to_batch`](crate::model_b)).
+
+use crate::config::{ModelAConfig, ModelBConfig};
+use crate::error::{ModelError, Result};
+use crate::store::{HostTensor, TensorMap};
+
+/// Model A batch, row-major plain arrays (B = `batch`, N = `n_tokens`, T = history steps).
+/// Positions are in metres in the target frame; the model divides them by `max_dist` once.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ModelAInputs {
+    /// Batch rows B.
+    pub batch: usize,
+    /// Tokens per row N (1200 in the reference).
+    pub n_tokens: usize,
+    /// [B, N] token types 0..=10 (10 = pad). Reference name `env_idxs_src_tokens`.
+    pub env_idx: Vec<i32>,
+    /// [B, N, 2] token xy. `env_pos_src_tokens`.
+    pub env_pos: Vec<f32>,
+    /// [B, N] true = real token. `env_src_mask`.
+    pub env_mask: Vec<bool>,
+    /// [B, N] view-B types (pre-training only). `env_idxs_src_tokens_b`.
+    pub env_idx_b: Option<Vec<i32>>,
+    /// [B, N, 2] view-B xy (pre-training only). `env_pos_src_tokens_b`.
+    pub env_pos_b: Option<Vec<f32>>,
+    /// [B, T] ego token types 0..=5. `ego_idxs_semantic_embedding`.
+    pub ego_idx: Vec<i32>,
+    /// [B, T, 2] ego history xy. `ego_pos_src_tokens`.
+    pub ego_pos: Vec<f32>,
+}
+
+fn bad(name: &str, message: impl Into<String>) -> ModelError {
+    ModelError::Input {
+        name: name.to_string(),
+        message: message.into(),
+    }
+}
+
+fn check_len(name: &str, len: usize, want: usize) -> Result<()> {
+    if len != want {
+        return Err(bad(name, format!("has {len} values, expected {want}")));
+    }
+    Ok(())
+}
+
+impl ModelAInputs {
+    /// The reference tensor names of the forward arguments.
+    pub const NAMES: [&'static str; 7] = [
+        "env_idxs_src_tokens",
+        "env_pos_src_tokens",
+        "env_idxs_src_tokens_b",
+        "env_pos_src_tokens_b",
+        "env_src_mask",
+        "ego_idxs_semantic_embedding",
+        "ego_pos_src_tokens",
+    ];
+
+    /// Read from tensors named like the fixtures' `a-inputs` (view B optional).
+    pub fn from_tensors(map: &TensorMap) -> Result<Self> {
+        let idx = map.require("env_idxs_src_tokens", &[None, None])?;
+        let (b, n) = (idx.shape[0], idx.shape[1]);
+        let ego = map.require("ego_idxs_semantic_embedding", &[Some(b), None])?;
+        let t = ego.shape[1];
+        let i32s = |x: &HostTensor| x.to_i64().into_iter().map(|v| v as i32).collect::<Vec<_>>();
+        let env_idx_b = match map.get("env_idxs_src_tokens_b") {
+            Some(_) => Some(i32s(
+                map.require("env_idxs_src_tokens_b", &[Some(b), Some(n)])?,
+            )),
+            None => None,
+        };
+        let env_pos_b = match map.get("env_pos_src_tokens_b") {
+            Some(_) => Some(
+                map.require("env_pos_src_tokens_b", &[Some(b), Some(n), Some(2)])?
+                    .to_f32(),
+            ),
+            None => None,
+        };
+        Ok(Self {
+            batch: b,
+            n_tokens: n,
+            env_idx: i32s(idx),
+            env_pos: map
+                .require("env_pos_src_tokens", &[Some(b), Some(n), Some(2)])?
+                .to_f32(),
+            env_mask: map.require("env_src_mask", &[Some(b), Some(n)])?.to_bool(),
+            env_idx_b,
+            env_pos_b,
+            ego_idx: i32s(ego),
+            ego_pos: map
+                .require("ego_pos_src_tokens", &[Some(b), Some(t), Some(2)])?
+                .to_f32(),
+        })
+    }
+
+    /// Keep only the rows `rows` (in that order).
+    pub fn select_rows(&self, rows: &[usize]) -> Result<Self> {
+        let (n, t) = (self.n_tokens, self.ego_idx.len() / self.batch.max(1));
+        for &r in rows {
+            if r >= self.batch {
+                return Err(bad(
+                    "rows",
+                    format!("row {r} out of range (batch {})", self.batch),
+                ));
+            }
+        }
+        fn pick<T: Clone>(v: &[T], rows: &[usize], w: usize) -> Vec<T> {
+            rows.iter()
+                .flat_map(|&r| v[r * w..(r + 1) * w].to_vec())
+                .collect()
+        }
+        Ok(Self {
+            batch: rows.len(),
+            n_tokens: n,
+            env_idx: pick(&self.env_idx, rows, n),
+            env_pos: pick(&self.env_pos, rows, 2 * n),
+            env_mask: pick(&self.env_mask, rows, n),
+            env_idx_b: self.env_idx_b.as_ref().map(|v| pick(v, rows, n)),
+            env_pos_b: self.env_pos_b.as_ref().map(|v| pick(v, rows, 2 * n)),
+            ego_idx: pick(&self.ego_idx, rows, t),
+            ego_pos: pick(&self.ego_pos, rows, 2 * t),
+        })
+    }
+
+    /// Check sizes and index ranges.
+    pub fn validate(&self, config: &ModelAConfig) -> Result<()> {
+        let (b, n, t) = (self.batch, self.n_tokens, config.history);
+        if b == 0 || n == 0 {
+            return Err(bad("batch", "empty batch"));
+        }
+        check_len("env_idxs_src_tokens", self.env_idx.len(), b * n)?;
+        check_len("env_pos_src_tokens", self.env_pos.len(), b * n * 2)?;
+        check_len("env_src_mask", self.env_mask.len(), b * n)?;
+        check_len("ego_idxs_semantic_embedding", self.ego_idx.len(), b * t)?;
+        check_len("ego_pos_src_tokens", self.ego_pos.len(), b * t * 2)?;
+        if let Some(v) = &self.env_idx_b {
+            check_len("env_idxs_src_tokens_b", v.len(), b * n)?;
+        }
+        if let Some(v) = &self.env_pos_b {
+            check_len("env_pos_src_tokens_b", v.len(), b * n * 2)?;
+        }
+        let in_range = |v: &[i32], hi: i32| v.iter().all(|&x| (0..hi).contains(&x));
+        if !in_range(&self.env_idx, 11)
+            || !self.env_idx_b.as_deref().is_none_or(|v| in_range(v, 11))
+        {
+            return Err(bad("env_idxs_src_tokens", "token types must be in 0..=10"));
+        }
+        if !in_range(&self.ego_idx, 6) {
+            return Err(bad(
+                "ego_idxs_semantic_embedding",
+                "ego types must be in 0..=5",
+            ));
+        }
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.env_pos)
+            || !finite(&self.ego_pos)
+            || !self.env_pos_b.as_deref().is_none_or(finite)
+        {
+            return Err(bad("env_pos_src_tokens", "positions must be finite"));
+        }
+        Ok(())
+    }
+}
+
+/// Model B batch (S scenes × `n_target` targets), row-major plain arrays. Shapes (with
+/// T = history, O = other agents, M = polylines, P = nodes, L = traffic lights):
+/// `target_valid` [S,8,T], `target_type` [S,8,3], `target_attr` [S,8,T,26],
+/// `other_valid` [S,8,O,T], `other_attr` [S,8,O,T,26], `tl_valid` [S,8,T,L],
+/// `tl_attr` [S,8,T,L,23], `map_valid` [S,8,M,P], `map_attr` [S,8,M,P,38].
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ModelBInputs {
+    /// Scenes S.
+    pub scenes: usize,
+    /// Targets per scene (8).
+    pub n_target: usize,
+    /// Other agents O (48).
+    pub n_other: usize,
+    /// Polylines M (128).
+    pub n_map: usize,
+    /// Traffic lights per step L (24).
+    pub n_tl: usize,
+    /// `target_valid`.
+    pub target_valid: Vec<bool>,
+    /// `target_type` (one-hot veh, ped, cyc).
+    pub target_type: Vec<bool>,
+    /// `target_attr`.
+    pub target_attr: Vec<f32>,
+    /// `other_valid`.
+    pub other_valid: Vec<bool>,
+    /// `other_attr`.
+    pub other_attr: Vec<f32>,
+    /// `tl_valid`.
+    pub tl_valid: Vec<bool>,
+    /// `tl_attr`.
+    pub tl_attr: Vec<f32>,
+    /// `map_valid`.
+    pub map_valid: Vec<bool>,
+    /// `map_attr`.
+    pub map_attr: Vec<f32>,
+}
+
+impl ModelBInputs {
+    /// The reference tensor names of the forward arguments.
+    pub const NAMES: [&'static str; 9] = [
+        "target_valid",
+        "target_type",
+        "target_attr",
+        "other_valid",
+        "other_attr",
+        "tl_valid",
+        "tl_attr",
+        "map_valid",
+        "map_attr",
+    ];
+
+    /// Read from tensors named like the fixtures' `b-inputs`.
+    pub fn from_tensors(map: &TensorMap, config: &ModelBConfig) -> Result<Self> {
+        let tv = map.require("target_valid", &[None, None, Some(config.history)])?;
+        let (s, nt) = (tv.shape[0], tv.shape[1]);
+        let (h, p) = (Some(config.history), Some(config.pl_nodes));
+        let ov = map.require("other_valid", &[Some(s), Some(nt), None, h])?;
+        let o = ov.shape[2];
+        let mv = map.require("map_valid", &[Some(s), Some(nt), None, p])?;
+        let m = mv.shape[2];
+        let lv = map.require("tl_valid", &[Some(s), Some(nt), h, None])?;
+        let l = lv.shape[3];
+        let a = Some(config.agent_attr);
+        Ok(Self {
+            scenes: s,
+            n_target: nt,
+            n_other: o,
+            n_map: m,
+            n_tl: l,
+            target_valid: tv.to_bool(),
+            target_type: map
+                .require("target_type", &[Some(s), Some(nt), Some(3)])?
+                .to_bool(),
+            target_attr: map
+                .require("target_attr", &[Some(s), Some(nt), h, a])?
+                .to_f32(),
+            other_valid: ov.to_bool(),
+            other_attr: map
+                .require("other_attr", &[Some(s), Some(nt), Some(o), h, a])?
+                .to_f32(),
+            tl_valid: lv.to_bool(),
+            tl_attr: map
+                .require(
+                    "tl_attr",
+                    &[Some(s), Some(nt), h, Some(l), Some(config.tl_attr)],
+                )?
+                .to_f32(),
+            map_valid: mv.to_bool(),
+            map_attr: map
+                .require(
+                    "map_attr",
+                    &[Some(s), Some(nt), Some(m), p, Some(config.map_attr)],
+                )?
+                .to_f32(),
+        })
+    }
+
+    /// Rows S·n_target.
+    pub fn n_batch(&self) -> usize {
+        self.scenes * self.n_target
+    }
+
+    /// Check sizes.
+    pub fn validate(&self, c: &ModelBConfig) -> Result<()> {
+        let nb = self.n_batch();
+        let t = c.history;
+        if nb == 0 {
+            return Err(bad("target_valid", "empty batch"));
+        }
+        check_len("target_valid", self.target_valid.len(), nb * t)?;
+        check_len("target_type", self.target_type.len(), nb * 3)?;
+        check_len("target_attr", self.target_attr.len(), nb * t * c.agent_attr)?;
+        check_len("other_valid", self.other_valid.len(), nb * self.n_other * t)?;
+        check_len(
+            "other_attr",
+            self.other_attr.len(),
+            nb * self.n_other * t * c.agent_attr,
+        )?;
+        check_len("tl_valid", self.tl_valid.len(), nb * t * self.n_tl)?;
+        check_len(
+            "tl_attr",
+            self.tl_attr.len(),
+            nb * t * self.n_tl * c.tl_attr,
+        )?;
+        check_len(
+            "map_valid",
+            self.map_valid.len(),
+            nb * self.n_map * c.pl_nodes,
+        )?;
+        check_len(
+            "map_attr",
+            self.map_attr.len(),
+            nb * self.n_map * c.pl_nodes * c.map_attr,
+        )?;
+        for (name, v) in [
+            ("target_attr", &self.target_attr),
+            ("other_attr", &self.other_attr),
+            ("tl_attr", &self.tl_attr),
+            ("map_attr", &self.map_attr),
+        ] {
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(bad(
+                    name,
+                    "attributes must be finite (invalid entries may hold garbage, not NaN)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}

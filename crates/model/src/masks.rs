@@ -1,0 +1,126 @@
+//! Host-side construction of the additive attention biases from plain boolean masks.
+//!
+//! Memory stays O(tokens x window): the local biases are per window, never tokens x tokens.
+
+use burn::tensor::{Device, Tensor};
+
+use crate::nn::{HptrMask, host};
+
+/// The fill value `local-attention` uses for masked logits (`-torch.finfo(float32).max`).
+pub const LOCAL_MASK_VALUE: f32 = -f32::MAX;
+
+/// A local-attention mask in `masked_fill` form: logits become `logits * keep + bias`, so blocked
+/// logits are exactly [`LOCAL_MASK_VALUE`] and receive no gradient (as with PyTorch's `masked_fill`).
+#[derive(Debug, Clone)]
+pub struct LocalMask<const D: usize> {
+    /// 0 where allowed, [`LOCAL_MASK_VALUE`] where blocked.
+    pub bias: Tensor<D>,
+    /// 1 where allowed, 0 where blocked.
+    pub keep: Tensor<D>,
+}
+
+fn local_mask<const D: usize>(bias: Vec<f32>, shape: [usize; D], device: &Device) -> LocalMask<D> {
+    let keep = bias
+        .iter()
+        .map(|&b| if b == 0.0 { 1.0 } else { 0.0 })
+        .collect();
+    LocalMask {
+        bias: host(bias, shape, device),
+        keep: host(keep, shape, device),
+    }
+}
+
+/// Mask for model A's block-local attention: for window `w`, slot `j` of the 3·`window` look-around
+/// keys is blocked when it lies outside the sequence or its key is padding.
+/// `valid`: [b, n] (true = real). Shape [b, W, 1, 3·window] with W = ceil(n / window).
+pub fn block_local_mask(
+    valid: &[bool],
+    b: usize,
+    n: usize,
+    window: usize,
+    device: &Device,
+) -> LocalMask<4> {
+    let w = n.div_ceil(window);
+    let s3 = 3 * window;
+    let mut out = vec![0.0f32; b * w * s3];
+    for bi in 0..b {
+        for wi in 0..w {
+            for j in 0..s3 {
+                let pos = (wi * window + j) as isize - window as isize;
+                let ok = pos >= 0 && (pos as usize) < n && valid[bi * n + pos as usize];
+                if !ok {
+                    out[(bi * w + wi) * s3 + j] = LOCAL_MASK_VALUE;
+                }
+            }
+        }
+    }
+    local_mask(out, [b, w, 1, s3], device)
+}
+
+/// Mask for model B's `LocalMHA` with the exact ±`window` window.
+/// `valid`: [b, n]. Shape [b, 1, W, window, 3·window].
+pub fn exact_local_mask(
+    valid: &[bool],
+    b: usize,
+    n: usize,
+    window: usize,
+    device: &Device,
+) -> LocalMask<5> {
+    let w = n.div_ceil(window);
+    let s3 = 3 * window;
+    let mut out = vec![0.0f32; b * w * window * s3];
+    for bi in 0..b {
+        for wi in 0..w {
+            for i in 0..window {
+                for j in 0..s3 {
+                    let pos = (wi * window + j) as isize - window as isize;
+                    let in_seq = pos >= 0 && (pos as usize) < n;
+                    // look-around padding slots (outside the padded sequence) are masked too
+                    let rel = j as isize - window as isize - i as isize;
+                    let in_window = rel.abs() <= window as isize;
+                    let ok = in_seq && in_window && valid[bi * n + pos as usize];
+                    if !ok {
+                        out[((bi * w + wi) * window + i) * s3 + j] = LOCAL_MASK_VALUE;
+                    }
+                }
+            }
+        }
+    }
+    local_mask(out, [b, 1, w, window, s3], device)
+}
+
+/// Key bias for a dense attention: `fill` at blocked keys. `blocked`: [b, lk]. Returns [b, 1, 1, lk].
+pub fn key_bias(blocked: &[bool], b: usize, lk: usize, fill: f32, device: &Device) -> Tensor<4> {
+    let v = blocked
+        .iter()
+        .map(|&x| if x { fill } else { 0.0 })
+        .collect();
+    host(v, [b, 1, 1, lk], device)
+}
+
+/// HPTR key mask from `valid`: [b, lk] (true = valid key).
+pub(crate) fn hptr_mask(valid: &[bool], b: usize, lk: usize, device: &Device) -> HptrMask {
+    let mut bias = vec![0.0f32; b * lk];
+    let mut any = vec![0.0f32; b];
+    for bi in 0..b {
+        let row = &valid[bi * lk..(bi + 1) * lk];
+        if row.iter().any(|&x| x) {
+            any[bi] = 1.0;
+            for (j, &ok) in row.iter().enumerate() {
+                if !ok {
+                    bias[bi * lk + j] = f32::NEG_INFINITY;
+                }
+            }
+        }
+    }
+    HptrMask {
+        bias: host(bias, [b, 1, 1, lk], device),
+        any: host(any, [b, 1, 1], device),
+    }
+}
+
+/// Per-row keep factor [b, l, 1] from `valid`: [b, l].
+pub(crate) fn keep(valid: &[bool], b: usize, l: usize, device: &Device) -> Tensor<3> {
+    let v = valid.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect();
+    host(v, [b, l, 1], device)
+}

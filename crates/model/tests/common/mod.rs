@@ -1,0 +1,112 @@
+//! Shared helpers for the parity tests.
+#![allow(dead_code)]
+
+use model::TensorMap;
+
+/// Read a fixture safetensors file (path from `testdata::require_shared!`).
+pub fn read(path: &std::path::Path) -> TensorMap {
+    TensorMap::read_safetensors(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()))
+}
+
+pub fn f32s(m: &TensorMap, name: &str) -> Vec<f32> {
+    m.get(name)
+        .unwrap_or_else(|| panic!("fixture lacks {name}"))
+        .to_f32()
+}
+
+pub fn i64s(m: &TensorMap, name: &str) -> Vec<i64> {
+    m.get(name)
+        .unwrap_or_else(|| panic!("fixture lacks {name}"))
+        .to_i64()
+}
+
+pub fn bools(m: &TensorMap, name: &str) -> Vec<bool> {
+    m.get(name)
+        .unwrap_or_else(|| panic!("fixture lacks {name}"))
+        .to_bool()
+}
+
+pub fn shape(m: &TensorMap, name: &str) -> Vec<usize> {
+    m.get(name)
+        .unwrap_or_else(|| panic!("fixture lacks {name}"))
+        .shape
+        .clone()
+}
+
+/// Assert `|got - want| <= atol + rtol * |want|` elementwise; returns and prints the max abs error.
+pub fn assert_close(name: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32) -> f32 {
+    assert_eq!(
+        got.len(),
+        want.len(),
+        "{name}: length {} vs {}",
+        got.len(),
+        want.len()
+    );
+    let mut max_abs = 0.0f32;
+    let mut worst = None;
+    for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
+        let d = (g - w).abs();
+        let within = d <= atol + rtol * w.abs();
+        if !within {
+            worst.get_or_insert((i, g, w));
+        }
+        if d > max_abs || d.is_nan() {
+            max_abs = if d.is_nan() { f32::NAN } else { d };
+        }
+    }
+    println!(
+        "parity {name}: max abs err {max_abs:.3e} over {} values",
+        got.len()
+    );
+    if let Some((i, g, w)) = worst {
+        panic!("{name}: element {i}: got {g}, want {w} (max abs err {max_abs:.3e})");
+    }
+    max_abs
+}
+
+/// The README's forward tolerance: |d| <= 1e-4 + 1e-4 |x|.
+pub fn assert_fwd(name: &str, got: &[f32], want: &[f32]) -> f32 {
+    assert_close(name, got, want, 1e-4, 1e-4)
+}
+
+/// Relative scalar check.
+pub fn assert_rel(name: &str, got: f32, want: f32, rtol: f32) {
+    let d = (got - want).abs();
+    println!(
+        "parity {name}: got {got}, want {want}, abs err {d:.3e}, rel {:.3e}",
+        d / want.abs().max(1e-30)
+    );
+    assert!(
+        d <= rtol * want.abs().max(1e-30),
+        "{name}: got {got}, want {want}"
+    );
+}
+
+/// Relative L2 error ||g - w|| / ||w||.
+pub fn rel_l2(got: &[f32], want: &[f32]) -> f32 {
+    let num: f64 = got
+        .iter()
+        .zip(want)
+        .map(|(g, w)| ((g - w) as f64).powi(2))
+        .sum();
+    let den: f64 = want.iter().map(|w| (*w as f64).powi(2)).sum();
+    (num.sqrt() / den.sqrt().max(1e-30)) as f32
+}
+
+/// Per-row channel sums of a [rows, d] array.
+pub fn row_sums(v: &[f32], d: usize) -> Vec<f32> {
+    v.chunks(d).map(|c| c.iter().sum()).collect()
+}
+
+/// Per-row channel sums of squares.
+pub fn row_sumsq(v: &[f32], d: usize) -> Vec<f32> {
+    v.chunks(d).map(|c| c.iter().map(|x| x * x).sum()).collect()
+}
+
+/// Rows `rows` of a [n, w] array, concatenated.
+pub fn pick_rows(v: &[f32], w: usize, rows: &[usize]) -> Vec<f32> {
+    rows.iter()
+        .flat_map(|&r| v[r * w..(r + 1) * w].to_vec())
+        .collect()
+}
