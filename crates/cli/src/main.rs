@@ -27,6 +27,14 @@ enum Command {
     /// Accepts WOMD Scenario TFRecords, WOMD v1.0 tf.Example TFRecords (detected from the first
     /// record), AV2 scenario folders or split folders, directories and glob patterns.
     Inspect(commands::inspect::Args),
+    /// Generate a synthetic world (roads, signals, traffic) as WOMD shards or AV2 folders.
+    Synth(commands::synth::Args),
+    /// Official WOMD (or AV2) metrics of a submission against ground truth: a leaderboard-style
+    /// table of the 9 breakdowns and their mean, optionally JSON.
+    Evaluate(commands::evaluate::Args),
+    /// Check a WOMD submission: every object present once, 16 points, at most 6 trajectories,
+    /// finite values, valid confidences, header set. Non-zero exit on any error.
+    ValidateSubmission(commands::validate_submission::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -48,5 +56,8 @@ fn main() -> std::process::ExitCode {
 fn run(command: Command) -> Result<()> {
     match command {
         Command::Inspect(args) => commands::inspect::run(args),
+        Command::Synth(args) => commands::synth::run(args),
+        Command::Evaluate(args) => commands::evaluate::run(args),
+        Command::ValidateSubmission(args) => commands::validate_submission::run(args),
     }
 }

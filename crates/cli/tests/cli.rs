@@ -93,3 +93,100 @@ fn missing_input_is_an_error() {
     let err = String::from_utf8(out.get_output().stderr.clone()).unwrap();
     assert!(err.contains("no input files match"), "{err}");
 }
+
+#[test]
+fn synth_then_inspect() {
+    let dir = testdata::temp_dir("cli-synth");
+    let out = dir.join("world");
+    redmotion()
+        .args([
+            "synth",
+            "--scenarios",
+            "3",
+            "--seed",
+            "7",
+            "--shard-size",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let shards = scene::inputs::expand(&[&out]).unwrap();
+    assert_eq!(shards.len(), 2, "3 scenarios in shards of 2");
+    let run = redmotion()
+        .args(["inspect", "--json"])
+        .arg(&out)
+        .assert()
+        .success();
+    let v: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
+    assert_eq!(v["total"]["scenarios"], 3);
+    assert!(v["total"]["tracks_to_predict"].as_u64().unwrap() >= 3);
+}
+
+#[test]
+fn evaluate_writes_the_fixture_schema() {
+    let gt_a = testdata::require_shared!("data/womd/motion_data_one_scenario.tfrecord");
+    let gt_b = testdata::require_shared!("data/womd/womd_scenario_input.tfrecord");
+    let sub = testdata::require_shared!("fixtures/womd-metrics/real_cv.binproto");
+    let expected = testdata::require_shared!("fixtures/womd-metrics/real_cv.json");
+    let dir = testdata::temp_dir("cli-eval");
+    let json = dir.join("metrics.json");
+    let run = redmotion()
+        .args(["evaluate", "--scenarios"])
+        .arg(&gt_a)
+        .arg(&gt_b)
+        .arg("--submission")
+        .arg(&sub)
+        .arg("--json")
+        .arg(&json)
+        .assert()
+        .success();
+    let table = String::from_utf8(run.get_output().stdout.clone()).unwrap();
+    assert!(
+        table.contains("VEHICLE_5") || table.contains("mean"),
+        "{table}"
+    );
+    let ours: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let official: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&expected).unwrap()).unwrap();
+    for key in [
+        "min_ade",
+        "min_fde",
+        "miss_rate",
+        "overlap_rate",
+        "map",
+        "soft_map",
+    ] {
+        let a = ours["mean"][key].as_f64().unwrap();
+        let b = official["mean"][key].as_f64().unwrap();
+        assert!((a - b).abs() < 1e-5, "mean.{key}: ours {a}, official {b}");
+    }
+}
+
+#[test]
+fn validate_submission_exit_codes() {
+    let gt_a = testdata::require_shared!("data/womd/motion_data_one_scenario.tfrecord");
+    let gt_b = testdata::require_shared!("data/womd/womd_scenario_input.tfrecord");
+    let sub = testdata::require_shared!("fixtures/womd-metrics/real_cv.binproto");
+    // Valid (warnings at most) against both scenarios.
+    redmotion()
+        .args(["validate-submission", "--scenarios"])
+        .arg(&gt_a)
+        .arg(&gt_b)
+        .arg("--")
+        .arg(&sub)
+        .assert()
+        .success();
+    // Against one scenario only, the other scenario's entry is unknown: an error, exit 1.
+    let run = redmotion()
+        .args(["validate-submission", "--scenarios"])
+        .arg(&gt_a)
+        .arg("--")
+        .arg(&sub)
+        .assert()
+        .failure();
+    let out = String::from_utf8(run.get_output().stdout.clone()).unwrap();
+    assert!(out.contains("ee519cf571686d19"), "{out}");
+}

@@ -1,3 +1,6 @@
 //! One module per subcommand.
 
+pub mod evaluate;
 pub mod inspect;
+pub mod synth;
+pub mod validate_submission;
