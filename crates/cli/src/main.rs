@@ -35,6 +35,12 @@ enum Command {
     /// Check a WOMD submission: every object present once, 16 points, at most 6 trajectories,
     /// finite values, valid confidences, header set. Non-zero exit on any error.
     ValidateSubmission(commands::validate_submission::Args),
+    /// Agent-centric model inputs as safetensors (the reference fixtures' names and layout).
+    Features(commands::features::Args),
+    /// Run a RedMotion network on input tensors and write its outputs (compare with the reference).
+    Infer(commands::infer::Args),
+    /// Inference latency of both networks on CPU (median, spread, peak memory, GFLOP/s).
+    Bench(commands::bench::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -59,5 +65,8 @@ fn run(command: Command) -> Result<()> {
         Command::Synth(args) => commands::synth::run(args),
         Command::Evaluate(args) => commands::evaluate::run(args),
         Command::ValidateSubmission(args) => commands::validate_submission::run(args),
+        Command::Features(args) => commands::features::run(args),
+        Command::Infer(args) => commands::infer::run(args),
+        Command::Bench(args) => commands::bench::run(args),
     }
 }
