@@ -190,3 +190,37 @@ fn validate_submission_exit_codes() {
     let out = String::from_utf8(run.get_output().stdout.clone()).unwrap();
     assert!(out.contains("ee519cf571686d19"), "{out}");
 }
+
+#[test]
+fn infer_b_from_the_lightning_checkpoint_matches_the_reference() {
+    let weights = testdata::require_shared!("fixtures/model/model-b.ckpt");
+    let inputs = testdata::require_shared!("fixtures/model/b-inputs.safetensors");
+    let reference = testdata::require_shared!("fixtures/model/b-outputs.safetensors");
+    let dir = testdata::temp_dir("cli-infer");
+    let out = dir.join("b.safetensors");
+    redmotion()
+        .args(["infer", "--variant", "b", "--weights"])
+        .arg(&weights)
+        .arg("--inputs")
+        .arg(&inputs)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let ours = model::store::TensorMap::read_safetensors(&out).unwrap();
+    let theirs = model::store::TensorMap::read_safetensors(&reference).unwrap();
+    let a = ours.get("pred").expect("pred written").to_f32();
+    let b = theirs.get("pred").expect("reference pred").to_f32();
+    assert_eq!(a.len(), b.len());
+    // The model crate's parity tolerance (fixture README): 1e-4 + 1e-4 |x|.
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs() - 1e-4 * y.abs())
+        .fold(0f32, f32::max);
+    assert!(worst <= 1e-4, "pred differs by {worst}");
+    assert_eq!(
+        ours.get("valid").unwrap().to_bool(),
+        theirs.get("valid").unwrap().to_bool()
+    );
+}
