@@ -4,6 +4,7 @@
 mod commands;
 mod datasets;
 mod output;
+mod predictors;
 mod progress;
 
 use anyhow::Result;
@@ -41,6 +42,21 @@ enum Command {
     Infer(commands::infer::Args),
     /// Inference latency of both networks on CPU (median, spread, peak memory, GFLOP/s).
     Bench(commands::bench::Args),
+    /// Benchmark metrics of a trained or imported network on a dataset (WOMD or AV2), optionally
+    /// beside the constant-velocity baseline.
+    Eval(commands::eval::Args),
+    /// A challenge submission from a trained or imported network (WOMD .binproto/.tar.gz, AV2
+    /// parquet), world frame, validated before the command succeeds.
+    Predict(commands::predict::Args),
+    /// The main job: synthetic world -> train a small RedMotion on CPU -> held-out WOMD metrics
+    /// against the constant-velocity baseline -> pictures -> report.json.
+    Demo(commands::demo::Args),
+    /// Train a RedMotion network on CPU (AdamW, schedules, validation, atomic checkpoints), or
+    /// continue a run exactly with --resume.
+    Train(commands::train::Args),
+    /// Draw one scenario top-down (PNG or SVG): map, agents, past, ground-truth future and
+    /// predicted modes coloured by confidence, with legend and scale bar.
+    Render(commands::render::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -68,5 +84,10 @@ fn run(command: Command) -> Result<()> {
         Command::Features(args) => commands::features::run(args),
         Command::Infer(args) => commands::infer::run(args),
         Command::Bench(args) => commands::bench::run(args),
+        Command::Eval(args) => commands::eval::run(args),
+        Command::Predict(args) => commands::predict::run(args),
+        Command::Demo(args) => commands::demo::run(args),
+        Command::Train(args) => commands::train::run(args),
+        Command::Render(args) => commands::render::run(args),
     }
 }

@@ -224,3 +224,169 @@ fn infer_b_from_the_lightning_checkpoint_matches_the_reference() {
         theirs.get("valid").unwrap().to_bool()
     );
 }
+
+#[test]
+fn features_b_on_the_synthetic_world_then_infer_b() {
+    let dir = testdata::temp_dir("cli-features-b");
+    let world = dir.join("world");
+    redmotion()
+        .args(["synth", "--scenarios", "2", "--seed", "3", "--out"])
+        .arg(&world)
+        .assert()
+        .success();
+    let out = dir.join("feat");
+    redmotion()
+        .args(["features", "--variant", "b"])
+        .arg(&world)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let mut inputs: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(".inputs.safetensors"))
+        .collect();
+    inputs.sort();
+    assert_eq!(inputs.len(), 2, "one inputs file per scene");
+    for p in &inputs {
+        let packed = p.to_string_lossy().replace(".inputs.", ".packed.");
+        assert!(std::path::Path::new(&packed).exists(), "{packed}");
+    }
+    let f = features::tensor::TensorFile::read(&inputs[0]).unwrap();
+    assert_eq!(f.tensors["input/map_attr"].shape, vec![1, 8, 128, 20, 38]);
+    assert_eq!(f.tensors["map_attr"].shape, vec![1, 8, 128, 20, 38]);
+    let weights = testdata::require_shared!("fixtures/model/model-b.ckpt");
+    let pred = dir.join("pred.safetensors");
+    redmotion()
+        .args(["infer", "--variant", "b", "--weights"])
+        .arg(&weights)
+        .arg("--inputs")
+        .arg(&inputs[0])
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .success();
+    let ours = model::store::TensorMap::read_safetensors(&pred).unwrap();
+    let p = ours.get("pred").expect("pred written").to_f32();
+    assert!(!p.is_empty() && p.iter().all(|x| x.is_finite()));
+}
+
+#[test]
+fn features_b_rejects_the_augment_seed() {
+    let dir = testdata::temp_dir("cli-features-b-aug");
+    redmotion()
+        .args(["synth", "--scenarios", "1", "--seed", "1", "--out"])
+        .arg(dir.join("w"))
+        .assert()
+        .success();
+    redmotion()
+        .args(["features", "--variant", "b", "--augment-seed", "1"])
+        .arg(dir.join("w"))
+        .arg("--out")
+        .arg(dir.join("f"))
+        .assert()
+        .failure();
+}
+
+#[test]
+fn render_a_synthetic_scene_with_predictions() {
+    let dir = testdata::temp_dir("cli-render");
+    let world = dir.join("world");
+    let summary = synth::write_dataset(
+        &synth::SynthConfig::default(),
+        &world,
+        2,
+        11,
+        synth::OutputFormat::Womd,
+        2,
+        |_| {},
+    )
+    .unwrap();
+    let shard = summary.files[0].clone();
+    let scenes: Vec<scene::Scenario> = scene::womd::ScenarioReader::open(&shard)
+        .unwrap()
+        .map(|s| s.unwrap())
+        .collect();
+    let s = &scenes[1];
+    // FAKE predictions: every target's ground truth at 2 Hz, shifted 1 m north.
+    let now = s.current_time_index;
+    let groups = s
+        .tracks_to_predict
+        .iter()
+        .map(|r| {
+            let t = &s.tracks[r.track_index];
+            let at: Vec<_> = (1..=16)
+                .map(|k| t.states[(now + 5 * k).min(s.num_steps() - 1)])
+                .collect();
+            metrics::PredictionGroup::single(
+                t.id,
+                [(
+                    0.9,
+                    at.iter().map(|st| st.center_x as f32).collect(),
+                    at.iter().map(|st| st.center_y as f32 + 1.0).collect(),
+                )],
+            )
+        })
+        .collect();
+    let preds = metrics::ScenarioPrediction {
+        scenario_id: s.id.clone(),
+        groups,
+    };
+    let sub = dir.join("fake.binproto");
+    metrics::submission::womd_file::write_binproto(
+        &sub,
+        &metrics::submission::womd_file::build_submission(&Default::default(), &[preds]),
+    )
+    .unwrap();
+
+    let png = dir.join("scene.png");
+    let out = redmotion()
+        .args(["render", "--size", "400", "--data"])
+        .arg(&shard)
+        .args(["--scenario", &s.id, "--predictions"])
+        .arg(&sub)
+        .arg("--out")
+        .arg(&png)
+        .assert()
+        .success();
+    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(text.contains("520x424"), "{text}");
+    let img = render::raster::DecodedPng::decode(&std::fs::read(&png).unwrap()).unwrap();
+    assert_eq!((img.width, img.height), (520, 424));
+    assert!(img.distinct_colours() > 50);
+
+    let svg = dir.join("scene.svg");
+    let target = s.tracks[s.tracks_to_predict[0].track_index].id;
+    redmotion()
+        .args(["render", "--data"])
+        .arg(&shard)
+        .args([
+            "--scenario",
+            &s.id,
+            "--target",
+            &target.to_string(),
+            "--out",
+        ])
+        .arg(&svg)
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(text.matches("data-target=\"true\"").count(), 1);
+
+    // An unknown id is an error that lists the ids the file holds.
+    let run = redmotion()
+        .args(["render", "--data"])
+        .arg(&shard)
+        .args(["--scenario", "nope", "--out"])
+        .arg(dir.join("x.png"))
+        .assert()
+        .failure();
+    let err = String::from_utf8(run.get_output().stderr.clone()).unwrap();
+    assert!(
+        err.contains("scenario nope is not in")
+            && err.contains(&scenes[0].id)
+            && err.contains(&s.id),
+        "{err}"
+    );
+}

@@ -1,14 +1,16 @@
-//! `redmotion features --variant a INPUT --out DIR [--augment-seed S]` as a library function:
-//! writes one safetensors file per sample with the fixture names and layout (README 2.1), so
-//! that the output can be compared with the reference or read by other tools.
+//! `redmotion features --variant a|b INPUT --out DIR [--augment-seed S]` as library functions:
+//! safetensors files with the fixture names and layout (README 2.1, 3.1, 3.2), so that the
+//! output can be compared with the reference or read by other tools.
 
 use std::path::{Path, PathBuf};
 
-use scene::womd::tf_example::ExampleReader;
+use scene::tfrecord::RecordReader;
 
-use crate::a::example::ExampleArrays;
 use crate::a::sample::{AOptions, a_samples};
+use crate::b::pack::{PackOptions, pack_scenario};
+use crate::b::preprocess::{PreprocessOptions, preprocess};
 use crate::error::{FeatureError, Result};
+use crate::source::RecordKind;
 
 /// What [`write_features`] wrote.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -25,8 +27,9 @@ pub struct ExportSummary {
     pub files: Vec<PathBuf>,
 }
 
-/// Variant A export: for every WOMD v1.0 `tf.Example` record of `input` (a file, directory or
-/// glob; see `scene::inputs::expand`), writes `out_dir/<scenario_id>/agent_obj<object_id>.safetensors`.
+/// Variant A export: for every record of `input` (a file, directory or glob; see
+/// `scene::inputs::expand`; WOMD v1.0 `tf.Example` or WOMD `Scenario`, detected per shard),
+/// writes `out_dir/<scenario_id>/agent_obj<object_id>.safetensors`.
 /// With `augment_seed` the RBT view B tensors (`env_pos_b`, `env_pos_b_padded`, `rbt_angle_deg`,
 /// `rbt_shift_xy`) are added, drawn deterministically per (seed, scenario, sample).
 pub fn write_features_a(input: &Path, out_dir: &Path, options: &AOptions) -> Result<ExportSummary> {
@@ -36,9 +39,14 @@ pub fn write_features_a(input: &Path, out_dir: &Path, options: &AOptions) -> Res
         ..Default::default()
     };
     for shard in &shards {
-        for ex in ExampleReader::open(shard)? {
-            let ex = ex?;
-            let arrays = ExampleArrays::from_example(&ex)?;
+        let mut kind = None;
+        for rec in RecordReader::open(shard)? {
+            let rec = rec?;
+            let k = match kind {
+                Some(k) => k,
+                None => *kind.insert(RecordKind::of_record(shard, &rec)?),
+            };
+            let arrays = crate::source::example_arrays(k, shard, &rec)?;
             let samples = a_samples(&arrays, options)?;
             summary.scenes += 1;
             if samples.is_empty() {
@@ -84,4 +92,46 @@ fn safe_name(id: &str) -> String {
         })
         .collect();
     if s.is_empty() { "_".into() } else { s }
+}
+
+/// Variant B export: for every record of `input` (WOMD `Scenario` protos, or WOMD v1.0
+/// `tf.Example`s converted with `ExampleScene::to_scenario`; detected per shard), writes
+/// `out_dir/<scenario_id>.packed.safetensors` (README 3.1) and
+/// `out_dir/<scenario_id>.inputs.safetensors` (README 3.2, plus the model's forward names, see
+/// [`crate::b::preprocess::BInputs::to_tensor_file`]). One "sample" is one scene (8 targets).
+pub fn write_features_b(
+    input: &Path,
+    out_dir: &Path,
+    pack: &PackOptions,
+    pre: &PreprocessOptions,
+) -> Result<ExportSummary> {
+    let shards = scene::inputs::expand(&[input])?;
+    let mut summary = ExportSummary {
+        shards: shards.len(),
+        ..Default::default()
+    };
+    std::fs::create_dir_all(out_dir).map_err(|e| FeatureError::io(out_dir, e))?;
+    for shard in &shards {
+        let mut kind = None;
+        for rec in RecordReader::open(shard)? {
+            let rec = rec?;
+            let k = match kind {
+                Some(k) => k,
+                None => *kind.insert(RecordKind::of_record(shard, &rec)?),
+            };
+            let s = crate::source::scenario(k, shard, &rec)?;
+            summary.scenes += 1;
+            let packed = pack_scenario(&s, pack)?;
+            let inputs = preprocess(&packed, pre);
+            let name = safe_name(&s.id);
+            let p = out_dir.join(format!("{name}.packed.safetensors"));
+            packed.to_tensor_file().write(&p)?;
+            let q = out_dir.join(format!("{name}.inputs.safetensors"));
+            inputs.to_tensor_file().write(&q)?;
+            summary.files.push(p);
+            summary.files.push(q);
+            summary.samples += 1;
+        }
+    }
+    Ok(summary)
 }

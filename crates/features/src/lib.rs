@@ -6,7 +6,8 @@
 //! - [`frame`]: the agent-centric frame and the transform of predictions back to world.
 //! - [`tensor`]: plain arrays and safetensors files (fixture layout).
 //! - [`export`]: the `redmotion features` command as a library function.
-//! - [`stream`]: multi-threaded sample stream with a shuffle buffer for training.
+//! - [`stream`]: multi-threaded sample streams (both variants) with a shuffle buffer for training.
+//! - [`source`]: record-kind detection (tf.Example vs Scenario) per shard.
 //!
 //! No ML dependency: outputs are plain `Vec` + shape arrays.
 
@@ -17,6 +18,7 @@ pub mod export;
 pub mod f16round;
 pub mod frame;
 pub mod rng;
+pub mod source;
 pub mod stream;
 pub mod tensor;
 

@@ -1,22 +1,37 @@
-//! Training sample stream for variant A: TFRecord shards -> (parallel) decode + features ->
-//! shuffle buffer -> fixed-shape batches of plain arrays. No on-disk cache.
+//! Training sample streams for both variants: TFRecord shards -> (parallel) decode + features
+//! -> shuffle buffer -> fixed-shape batches of plain arrays. No on-disk cache.
+//!
+//! - [`ABatchStream`]: variant-A samples (one per target agent), [`ABatch`].
+//! - [`BBatchStream`]: variant-B samples (one per scene, 8 targets each), [`BBatch`].
+//!
+//! Input: the record kind is detected per shard from its first record ([`RecordKind`]): WOMD
+//! v1.0 `tf.Example` or WOMD `Scenario` protos (the synthetic world writes the latter). AV2
+//! folders are not read here (that would pull the parquet stack into this crate); convert them
+//! with `redmotion synth`/the `av2` crate first.
 //!
 //! Determinism: shard order is shuffled from (seed, epoch); records are read sequentially and
 //! processed in chunks whose results keep record order (rayon `collect`), and the shuffle
 //! buffer draws from its own (seed, epoch) stream, so a batch sequence depends only on the
 //! inputs, seed and epoch, never on the thread count. Memory is bounded by
 //! `shuffle_buffer + chunk` samples (plus one chunk of raw records).
+//!
+//! Resumption: [`StreamPosition`] { epoch, batches } is what a checkpoint stores;
+//! `ABatchStream::resume` / `BBatchStream::resume` rebuild the stream of that epoch and skip
+//! (compute and drop) the batches already consumed, so the next batch is exactly the one an
+//! uninterrupted stream would yield next.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use scene::tfrecord::{Record, RecordReader};
-use scene::womd::tf_example::ExampleScene;
 
-use crate::a::example::{ExampleArrays, FUTURE_STEPS, HISTORY_STEPS};
+use crate::a::example::{FUTURE_STEPS, HISTORY_STEPS};
 use crate::a::sample::{AOptions, ASample, a_samples};
+use crate::b::pack::{PackOptions, SceneJitter, pack_scenario};
+use crate::b::preprocess::{BInputs, HistoryDropout, PreprocessOptions, preprocess};
 use crate::error::{FeatureError, Result};
 use crate::rng::Rng;
+pub use crate::source::RecordKind;
 
 /// Configuration of [`ABatchStream`].
 #[derive(Debug, Clone)]
@@ -67,6 +82,8 @@ struct Item {
     gt_future: Vec<f32>,
     gt_avail: Vec<i64>,
     frame: [f32; 3],
+    scenario_id: String,
+    object_id: i64,
 }
 
 /// A batch of variant-A samples: row-major arrays with their shapes in the field docs.
@@ -92,8 +109,13 @@ pub struct ABatch {
     pub gt_future: Vec<f32>,
     /// `[B, 80]` 0/1.
     pub gt_future_avail: Vec<i64>,
-    /// `[B, 3]` frame (shift x, shift y, yaw) to map predictions back to world.
+    /// `[B, 3]` frame (shift x, shift y, yaw) to map predictions back to world
+    /// (`crate::frame::Frame::new([x, y], yaw).to_world`).
     pub frame: Vec<f32>,
+    /// `[B]` scenario id of each sample.
+    pub scenario_id: Vec<String>,
+    /// `[B]` WOMD object id of each sample's target agent.
+    pub object_id: Vec<i64>,
 }
 
 fn to_item(s: &ASample, max_len: usize) -> Item {
@@ -116,91 +138,124 @@ fn to_item(s: &ASample, max_len: usize) -> Item {
             s.stage1.frame.shift[1],
             s.stage1.frame.yaw,
         ],
+        scenario_id: s.stage1.scenario_id.clone(),
+        object_id: s.stage1.object_id as i64,
     }
 }
 
-/// Iterator of [`ABatch`]es (see the module docs).
-pub struct ABatchStream {
-    cfg: StreamConfig,
+/// Where a stream stands: the epoch and the number of batches already yielded in it. Store it
+/// in a checkpoint and pass it to `resume` to continue exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct StreamPosition {
+    pub epoch: u64,
+    pub batches: u64,
+}
+
+/// Decodes one record into samples.
+type Decode<'a, I> = dyn Fn(RecordKind, &Path, &Record) -> Result<Vec<I>> + Sync + 'a;
+
+/// The variant-independent machinery: shard order, chunked parallel decoding, shuffle buffer.
+struct Core<I> {
+    batch_size: usize,
+    shuffle_buffer: usize,
+    chunk_records: usize,
+    drop_last: bool,
+    epoch: u64,
+    batches: u64,
     shards: Vec<PathBuf>,
     next_shard: usize,
-    reader: Option<RecordReader>,
-    buffer: Vec<Item>,
+    reader: Option<(RecordReader, RecordKind)>,
+    buffer: Vec<I>,
     rng: Rng,
     pool: rayon::ThreadPool,
     exhausted: bool,
     failed: bool,
 }
 
-impl ABatchStream {
-    /// A stream over `cfg.shards` for `cfg.epoch`.
-    pub fn new(mut cfg: StreamConfig) -> Result<Self> {
-        if cfg.batch_size == 0 {
+/// The shared settings of both streams.
+struct CoreConfig<'a> {
+    shards: &'a [PathBuf],
+    batch_size: usize,
+    shuffle_buffer: usize,
+    seed: u64,
+    epoch: u64,
+    threads: usize,
+    chunk_records: usize,
+    drop_last: bool,
+}
+
+impl<I: Send> Core<I> {
+    fn new(c: CoreConfig) -> Result<Self> {
+        if c.batch_size == 0 {
             return Err(FeatureError::bad_input("-", "batch_size", "must be > 0"));
         }
-        cfg.options.tokens.truncate_nearest = true;
-        let mut shards = cfg.shards.clone();
-        let mut rng = Rng::derive(cfg.seed, &[cfg.epoch, 0x5a4d]);
-        if cfg.shuffle_buffer > 0 {
+        let mut shards = c.shards.to_vec();
+        let mut rng = Rng::derive(c.seed, &[c.epoch, 0x5a4d]);
+        if c.shuffle_buffer > 0 {
             for i in (1..shards.len()).rev() {
                 shards.swap(i, rng.below(i + 1));
             }
         }
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(cfg.threads)
+            .num_threads(c.threads)
             .build()
             .map_err(|e| FeatureError::bad_input("-", "threads", e.to_string()))?;
-        Ok(ABatchStream {
-            rng: Rng::derive(cfg.seed, &[cfg.epoch, 0xb0f]),
-            cfg,
+        Ok(Core {
+            batch_size: c.batch_size,
+            shuffle_buffer: c.shuffle_buffer,
+            chunk_records: c.chunk_records,
+            drop_last: c.drop_last,
+            epoch: c.epoch,
+            batches: 0,
             shards,
             next_shard: 0,
             reader: None,
             buffer: Vec::new(),
+            rng: Rng::derive(c.seed, &[c.epoch, 0xb0f]),
             pool,
             exhausted: false,
             failed: false,
         })
     }
 
-    /// Reads up to `chunk_records` raw records (across shard boundaries).
-    fn read_chunk(&mut self) -> Result<Vec<(PathBuf, Record)>> {
+    /// Reads up to `chunk_records` raw records (across shard boundaries), detecting each
+    /// shard's record kind from its first record.
+    fn read_chunk(&mut self) -> Result<Vec<(PathBuf, RecordKind, Record)>> {
         let mut out = Vec::new();
-        while out.len() < self.cfg.chunk_records.max(1) {
+        while out.len() < self.chunk_records.max(1) {
             if self.reader.is_none() {
                 if self.next_shard == self.shards.len() {
                     self.exhausted = true;
                     break;
                 }
-                self.reader = Some(RecordReader::open(&self.shards[self.next_shard])?);
+                let path = &self.shards[self.next_shard];
                 self.next_shard += 1;
+                let mut reader = RecordReader::open(path)?;
+                if let Some(first) = reader.next() {
+                    let first = first?;
+                    let kind = RecordKind::of_record(path, &first)?;
+                    out.push((path.clone(), kind, first));
+                    self.reader = Some((reader, kind));
+                }
+                continue;
             }
-            let reader = self.reader.as_mut().expect("opened above");
+            let (reader, kind) = self.reader.as_mut().expect("opened above");
             match reader.next() {
-                Some(r) => out.push((reader.path().to_path_buf(), r?)),
+                Some(r) => out.push((reader.path().to_path_buf(), *kind, r?)),
                 None => self.reader = None,
             }
         }
         Ok(out)
     }
 
-    fn fill(&mut self) -> Result<()> {
-        let want = self.cfg.shuffle_buffer.max(self.cfg.batch_size);
+    fn fill(&mut self, decode: &Decode<I>) -> Result<()> {
+        let want = self.shuffle_buffer.max(self.batch_size);
         while self.buffer.len() < want && !self.exhausted {
             let chunk = self.read_chunk()?;
-            let opts = &self.cfg.options;
-            let max_len = opts.tokens.max_len;
-            let results: Vec<Result<Vec<Item>>> = self.pool.install(|| {
+            let results: Vec<Result<Vec<I>>> = self.pool.install(|| {
                 chunk
                     .par_iter()
-                    .map(|(path, rec)| {
-                        let ex = ExampleScene::decode(path, rec)?;
-                        let arrays = ExampleArrays::from_example(&ex)?;
-                        Ok(a_samples(&arrays, opts)?
-                            .iter()
-                            .map(|s| to_item(s, max_len))
-                            .collect())
-                    })
+                    .map(|(path, kind, rec)| decode(*kind, path, rec))
                     .collect()
             });
             for r in results {
@@ -210,14 +265,14 @@ impl ABatchStream {
         Ok(())
     }
 
-    fn take_batch(&mut self) -> Option<ABatch> {
-        let n = self.cfg.batch_size.min(self.buffer.len());
-        if n == 0 || (n < self.cfg.batch_size && (self.cfg.drop_last || !self.exhausted)) {
+    fn take(&mut self) -> Option<Vec<I>> {
+        let n = self.batch_size.min(self.buffer.len());
+        if n == 0 || (n < self.batch_size && (self.drop_last || !self.exhausted)) {
             return None;
         }
-        let items: Vec<Item> = (0..n)
+        let items = (0..n)
             .map(|_| {
-                if self.cfg.shuffle_buffer > 0 {
+                if self.shuffle_buffer > 0 {
                     let i = self.rng.below(self.buffer.len());
                     self.buffer.swap_remove(i)
                 } else {
@@ -225,26 +280,73 @@ impl ABatchStream {
                 }
             })
             .collect();
-        let max_len = self.cfg.options.tokens.max_len;
-        let cat_f =
-            |f: &dyn Fn(&Item) -> &[f32]| items.iter().flat_map(|i| f(i).to_vec()).collect();
-        Some(ABatch {
-            size: n,
-            max_len,
-            env_idx: items.iter().flat_map(|i| i.env_idx.clone()).collect(),
-            env_pos: cat_f(&|i| &i.env_pos),
-            env_mask: items.iter().flat_map(|i| i.env_mask.clone()).collect(),
-            env_pos_b: items
-                .iter()
-                .map(|i| i.env_pos_b.clone())
-                .collect::<Option<Vec<_>>>()
-                .map(|v| v.concat()),
-            ego_idx: items.iter().flat_map(|i| i.ego_idx.clone()).collect(),
-            ego_pos: cat_f(&|i| &i.ego_pos),
-            gt_future: cat_f(&|i| &i.gt_future),
-            gt_future_avail: items.iter().flat_map(|i| i.gt_avail.clone()).collect(),
-            frame: items.iter().flat_map(|i| i.frame).collect(),
+        self.batches += 1;
+        Some(items)
+    }
+
+    fn next_items(&mut self, decode: &Decode<I>) -> Option<Result<Vec<I>>> {
+        if self.failed {
+            return None;
+        }
+        if let Err(e) = self.fill(decode) {
+            self.failed = true;
+            return Some(Err(e));
+        }
+        self.take().map(Ok)
+    }
+
+    fn position(&self) -> StreamPosition {
+        StreamPosition {
+            epoch: self.epoch,
+            batches: self.batches,
+        }
+    }
+}
+
+/// Iterator of [`ABatch`]es (see the module docs).
+pub struct ABatchStream {
+    options: AOptions,
+    core: Core<Item>,
+}
+
+impl ABatchStream {
+    /// A stream over `cfg.shards` for `cfg.epoch`.
+    pub fn new(mut cfg: StreamConfig) -> Result<Self> {
+        cfg.options.tokens.truncate_nearest = true;
+        let core = Core::new(CoreConfig {
+            shards: &cfg.shards,
+            batch_size: cfg.batch_size,
+            shuffle_buffer: cfg.shuffle_buffer,
+            seed: cfg.seed,
+            epoch: cfg.epoch,
+            threads: cfg.threads,
+            chunk_records: cfg.chunk_records,
+            drop_last: cfg.drop_last,
+        })?;
+        Ok(ABatchStream {
+            options: cfg.options,
+            core,
         })
+    }
+
+    /// The stream of epoch `pos.epoch` (overriding `cfg.epoch`) after skipping the
+    /// `pos.batches` batches already consumed (they are computed and dropped).
+    pub fn resume(mut cfg: StreamConfig, pos: StreamPosition) -> Result<Self> {
+        cfg.epoch = pos.epoch;
+        let mut s = Self::new(cfg)?;
+        for _ in 0..pos.batches {
+            match s.next() {
+                Some(Ok(_)) => {}
+                Some(Err(e)) => return Err(e),
+                None => break,
+            }
+        }
+        Ok(s)
+    }
+
+    /// Epoch and batches yielded so far (including skipped ones after `resume`).
+    pub fn position(&self) -> StreamPosition {
+        self.core.position()
     }
 }
 
@@ -252,16 +354,291 @@ impl Iterator for ABatchStream {
     type Item = Result<ABatch>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.failed {
-            return None;
-        }
-        if let Err(e) = self.fill() {
-            self.failed = true;
-            return Some(Err(e));
-        }
-        let b = self.take_batch()?;
+        let opts = &self.options;
+        let max_len = opts.tokens.max_len;
+        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<Item>> {
+            let arrays = crate::source::example_arrays(kind, path, rec)?;
+            Ok(a_samples(&arrays, opts)?
+                .iter()
+                .map(|s| to_item(s, max_len))
+                .collect())
+        };
+        let items = match self.core.next_items(&decode)? {
+            Ok(items) => items,
+            Err(e) => return Some(Err(e)),
+        };
+        let b = a_batch(items, max_len);
         debug_assert_eq!(b.ego_idx.len(), b.size * HISTORY_STEPS);
         debug_assert_eq!(b.gt_future_avail.len(), b.size * FUTURE_STEPS);
         Some(Ok(b))
+    }
+}
+
+fn a_batch(items: Vec<Item>, max_len: usize) -> ABatch {
+    let cat_f = |f: &dyn Fn(&Item) -> &[f32]| items.iter().flat_map(|i| f(i).to_vec()).collect();
+    ABatch {
+        size: items.len(),
+        max_len,
+        env_idx: items.iter().flat_map(|i| i.env_idx.clone()).collect(),
+        env_pos: cat_f(&|i| &i.env_pos),
+        env_mask: items.iter().flat_map(|i| i.env_mask.clone()).collect(),
+        env_pos_b: items
+            .iter()
+            .map(|i| i.env_pos_b.clone())
+            .collect::<Option<Vec<_>>>()
+            .map(|v| v.concat()),
+        ego_idx: items.iter().flat_map(|i| i.ego_idx.clone()).collect(),
+        ego_pos: cat_f(&|i| &i.ego_pos),
+        gt_future: cat_f(&|i| &i.gt_future),
+        gt_future_avail: items.iter().flat_map(|i| i.gt_avail.clone()).collect(),
+        frame: items.iter().flat_map(|i| i.frame).collect(),
+        scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
+        object_id: items.iter().map(|i| i.object_id).collect(),
+    }
+}
+
+/// Configuration of [`BBatchStream`]. One sample = one scene with its 8 targets (the unit of
+/// the tra-dec model), so `batch_size` and `shuffle_buffer` count scenes; a scene's inputs take
+/// about 4 MB, hence the smaller default buffer.
+#[derive(Debug, Clone)]
+pub struct BStreamConfig {
+    pub shards: Vec<PathBuf>,
+    /// Scenes per batch.
+    pub batch_size: usize,
+    /// Scenes held for shuffling (0 = input order).
+    pub shuffle_buffer: usize,
+    pub seed: u64,
+    pub epoch: u64,
+    /// Worker threads (0 = rayon's default).
+    pub threads: usize,
+    /// Records decoded per parallel chunk.
+    pub chunk_records: usize,
+    pub drop_last: bool,
+    /// Stage-2 mode. `training = true` selects targets by the training rule and uses the
+    /// 91-step arrays; `dropout` is the reference's history dropout (p = 0.15).
+    pub preprocess: PreprocessOptions,
+    /// Training-time random scene frame (reference packer: 50 m, 3.14 rad); its seed is mixed
+    /// with (`seed`, `epoch`) so that every epoch draws new frames.
+    pub scene_jitter: Option<SceneJitter>,
+}
+
+impl BStreamConfig {
+    /// Evaluation-mode defaults: batch 4 scenes, buffer 64 scenes, 4 records per chunk.
+    pub fn new(shards: Vec<PathBuf>) -> Self {
+        BStreamConfig {
+            shards,
+            batch_size: 4,
+            shuffle_buffer: 64,
+            seed: 0,
+            epoch: 0,
+            threads: 0,
+            chunk_records: 4,
+            drop_last: false,
+            preprocess: PreprocessOptions::default(),
+            scene_jitter: None,
+        }
+    }
+
+    /// Training defaults of the reference: training-mode selection, history dropout 0.15,
+    /// random scene frame ±50 m / ±3.14 rad.
+    pub fn training(shards: Vec<PathBuf>) -> Self {
+        let mut c = Self::new(shards);
+        c.preprocess = PreprocessOptions {
+            training: true,
+            dropout: Some(HistoryDropout { p: 0.15, seed: 0 }),
+        };
+        // The reference packer's default `--rand-yaw 3.14` (a literal, not pi).
+        #[allow(clippy::approx_constant)]
+        let yaw = 3.14;
+        c.scene_jitter = Some(SceneJitter {
+            pos: 50.0,
+            yaw,
+            seed: 0,
+        });
+        c
+    }
+}
+
+/// A batch of variant-B scenes: S scenes x 8 targets, row-major arrays; shapes in the field
+/// docs (the model's forward names without the `input/` prefix).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BBatch {
+    /// S (scenes).
+    pub size: usize,
+    /// `[S, 8, 11]`.
+    pub target_valid: Vec<bool>,
+    /// `[S, 8, 3]`.
+    pub target_type: Vec<bool>,
+    /// `[S, 8, 11, 26]`.
+    pub target_attr: Vec<f32>,
+    /// `[S, 8, 48, 11]`.
+    pub other_valid: Vec<bool>,
+    /// `[S, 8, 48, 11, 26]`.
+    pub other_attr: Vec<f32>,
+    /// `[S, 8, 128, 20]`.
+    pub map_valid: Vec<bool>,
+    /// `[S, 8, 128, 20, 38]`.
+    pub map_attr: Vec<f32>,
+    /// `[S, 8, 11, 24]`.
+    pub tl_valid: Vec<bool>,
+    /// `[S, 8, 11, 24, 23]`.
+    pub tl_attr: Vec<f32>,
+    /// `[S, 8, 2]` target position (scene frame).
+    pub ref_pos: Vec<f32>,
+    /// `[S, 8, 2, 2]` target rotation.
+    pub ref_rot: Vec<f32>,
+    /// `[S, 8]` target slot of 64.
+    pub ref_idx: Vec<i64>,
+    /// `[S, 8, 3]`.
+    pub ref_role: Vec<bool>,
+    /// `[S, 8, 3]`.
+    pub ref_type: Vec<bool>,
+    /// `[S, 8, 80]`.
+    pub gt_valid: Vec<bool>,
+    /// `[S, 8, 80, 2]` target frame.
+    pub gt_pos: Vec<f32>,
+    /// `[S, 8, 80, 2]`.
+    pub gt_vel: Vec<f32>,
+    /// `[S, 8, 80]`.
+    pub gt_spd: Vec<f32>,
+    /// `[S, 8, 80]`.
+    pub gt_yaw_bbox: Vec<f32>,
+    /// `[S, 8, 8]`.
+    pub gt_cmd: Vec<bool>,
+    /// `[S, 2]` scene-frame origin in the world.
+    pub scenario_center: Vec<f32>,
+    /// `[S]` scene-frame yaw.
+    pub scenario_yaw: Vec<f32>,
+    /// `[S]`.
+    pub scenario_id: Vec<String>,
+    /// `[S, 8]` WOMD object id of each target (-1: an empty slot chosen as target, all invalid).
+    pub object_id: Vec<i64>,
+    /// `[S, 64]` packed slot -> WOMD object id.
+    pub agent_object_id: Vec<i64>,
+}
+
+impl BBatch {
+    /// World position of a target-frame point `p` predicted for target `t` of scene `s`
+    /// (README 3.5, float64).
+    pub fn to_world(&self, s: usize, t: usize, p: [f64; 2]) -> [f64; 2] {
+        let i = s * crate::b::preprocess::N_TARGET + t;
+        let r = &self.ref_rot[i * 4..i * 4 + 4];
+        let sx = p[0] * r[0] as f64 + p[1] * r[1] as f64 + self.ref_pos[i * 2] as f64;
+        let sy = p[0] * r[2] as f64 + p[1] * r[3] as f64 + self.ref_pos[i * 2 + 1] as f64;
+        let yaw = self.scenario_yaw[s] as f64;
+        let (c, sn) = (yaw.cos(), yaw.sin());
+        [
+            sx * c - sy * sn + self.scenario_center[s * 2] as f64,
+            sx * sn + sy * c + self.scenario_center[s * 2 + 1] as f64,
+        ]
+    }
+}
+
+fn b_batch(items: Vec<BInputs>) -> BBatch {
+    macro_rules! cat {
+        ($f:ident) => {
+            items.iter().flat_map(|i| i.$f.iter().copied()).collect()
+        };
+    }
+    BBatch {
+        size: items.len(),
+        target_valid: cat!(target_valid),
+        target_type: cat!(target_type),
+        target_attr: cat!(target_attr),
+        other_valid: cat!(other_valid),
+        other_attr: cat!(other_attr),
+        map_valid: cat!(map_valid),
+        map_attr: cat!(map_attr),
+        tl_valid: cat!(tl_valid),
+        tl_attr: cat!(tl_attr),
+        ref_pos: cat!(ref_pos),
+        ref_rot: cat!(ref_rot),
+        ref_idx: cat!(ref_idx),
+        ref_role: cat!(ref_role),
+        ref_type: cat!(ref_type),
+        gt_valid: cat!(gt_valid),
+        gt_pos: cat!(gt_pos),
+        gt_vel: cat!(gt_vel),
+        gt_spd: cat!(gt_spd),
+        gt_yaw_bbox: cat!(gt_yaw_bbox),
+        gt_cmd: cat!(gt_cmd),
+        scenario_center: cat!(scenario_center),
+        scenario_yaw: items.iter().map(|i| i.scenario_yaw).collect(),
+        scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
+        object_id: cat!(target_object_id),
+        agent_object_id: cat!(agent_object_id),
+    }
+}
+
+/// Iterator of [`BBatch`]es (see the module docs).
+pub struct BBatchStream {
+    pack: PackOptions,
+    preprocess: PreprocessOptions,
+    core: Core<BInputs>,
+}
+
+impl BBatchStream {
+    /// A stream over `cfg.shards` for `cfg.epoch`.
+    pub fn new(cfg: BStreamConfig) -> Result<Self> {
+        let core = Core::new(CoreConfig {
+            shards: &cfg.shards,
+            batch_size: cfg.batch_size,
+            shuffle_buffer: cfg.shuffle_buffer,
+            seed: cfg.seed,
+            epoch: cfg.epoch,
+            threads: cfg.threads,
+            chunk_records: cfg.chunk_records,
+            drop_last: cfg.drop_last,
+        })?;
+        let epoch_seed = |s: u64| Rng::derive(cfg.seed, &[cfg.epoch, s, 0xbb]).next_u64();
+        let pack = PackOptions {
+            scene_jitter: cfg.scene_jitter.map(|j| SceneJitter {
+                seed: epoch_seed(j.seed),
+                ..j
+            }),
+        };
+        let mut preprocess = cfg.preprocess;
+        if let Some(d) = &mut preprocess.dropout {
+            d.seed = epoch_seed(d.seed ^ 0xd409);
+        }
+        Ok(BBatchStream {
+            pack,
+            preprocess,
+            core,
+        })
+    }
+
+    /// The stream of epoch `pos.epoch` (overriding `cfg.epoch`) after skipping the
+    /// `pos.batches` batches already consumed (they are computed and dropped).
+    pub fn resume(mut cfg: BStreamConfig, pos: StreamPosition) -> Result<Self> {
+        cfg.epoch = pos.epoch;
+        let mut s = Self::new(cfg)?;
+        for _ in 0..pos.batches {
+            match s.next() {
+                Some(Ok(_)) => {}
+                Some(Err(e)) => return Err(e),
+                None => break,
+            }
+        }
+        Ok(s)
+    }
+
+    /// Epoch and batches yielded so far (including skipped ones after `resume`).
+    pub fn position(&self) -> StreamPosition {
+        self.core.position()
+    }
+}
+
+impl Iterator for BBatchStream {
+    type Item = Result<BBatch>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        let (pack, pre) = (&self.pack, &self.preprocess);
+        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<BInputs>> {
+            let s = crate::source::scenario(kind, path, rec)?;
+            let p = pack_scenario(&s, pack)?;
+            Ok(vec![preprocess(&p, pre)])
+        };
+        Some(self.core.next_items(&decode)?.map(b_batch))
     }
 }

@@ -290,6 +290,45 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport> {
     run_with(cfg, |_| {})
 }
 
+/// Time `forward` (one inference incl. input conversion and host read-back) for one
+/// configuration and build its row.
+fn measure(
+    cfg: &BenchConfig,
+    variant: Variant,
+    agents: usize,
+    flops: f64,
+    mut forward: impl FnMut() -> Result<()>,
+) -> Result<BenchRow> {
+    let runs = if agents >= 64 {
+        cfg.runs_large
+    } else {
+        cfg.runs
+    };
+    let mut err = None;
+    let (ms, peak) = time_runs(cfg.warmup, runs, || {
+        if err.is_none()
+            && let Err(e) = forward()
+        {
+            err = Some(e);
+        }
+    });
+    if let Some(e) = err {
+        return Err(e);
+    }
+    let (median, min, max, std) = stats(ms);
+    Ok(BenchRow {
+        variant,
+        agents,
+        median_ms: median,
+        min_ms: min,
+        max_ms: max,
+        std_ms: std,
+        peak_rss_mib: peak,
+        flops,
+        gflops_per_s: flops / (median * 1e6),
+    })
+}
+
 /// [`run`], calling `on_row` as soon as each configuration is measured (progress output).
 pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<BenchReport> {
     let device = crate::cpu();
@@ -301,40 +340,14 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
                 let model = RedMotionA::new(&c, &device)?;
                 for &agents in &cfg.agents {
                     let x = synthetic_a(agents, 1200);
-                    let runs = if agents >= 64 {
-                        cfg.runs_large
-                    } else {
-                        cfg.runs
-                    };
-                    let mut err = None;
-                    let (ms, peak) =
-                        time_runs(cfg.warmup, runs, || match x.to_batch(&c, &device) {
-                            Ok(b) => {
-                                let out = model.forward(&b);
-                                let _ = to_vec(out.conf_logits);
-                                let _ = to_vec(out.traj);
-                            }
-                            Err(e) => err = Some(e),
-                        });
-                    if let Some(e) = err {
-                        return Err(e);
-                    }
-                    let flops = flops_a(&c, agents, 1200);
-                    let (median, min, max, std) = stats(ms);
-                    rows.push(BenchRow {
-                        variant,
-                        agents,
-                        median_ms: median,
-                        min_ms: min,
-                        max_ms: max,
-                        std_ms: std,
-                        peak_rss_mib: peak,
-                        flops,
-                        gflops_per_s: flops / (median * 1e6),
-                    });
-                    if let Some(r) = rows.last() {
-                        on_row(r);
-                    }
+                    let row = measure(cfg, variant, agents, flops_a(&c, agents, 1200), || {
+                        let out = model.forward(&x.to_batch(&c, &device)?);
+                        let _ = to_vec(out.conf_logits);
+                        let _ = to_vec(out.traj);
+                        Ok(())
+                    })?;
+                    on_row(&row);
+                    rows.push(row);
                 }
             }
             Variant::B => {
@@ -342,48 +355,21 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
                 let model = RedMotionB::new(&c, &device)?;
                 for &agents in &cfg.agents {
                     let x = synthetic_b(&c, agents);
-                    let runs = if agents >= 64 {
-                        cfg.runs_large
-                    } else {
-                        cfg.runs
-                    };
-                    let mut err = None;
-                    let (ms, peak) =
-                        time_runs(cfg.warmup, runs, || match x.to_batch(&c, &device) {
-                            Ok(b) => {
-                                let out = model.forward(&b);
-                                let _ = to_vec(out.conf_logits);
-                                let _ = to_vec(out.pred);
-                            }
-                            Err(e) => err = Some(e),
-                        });
-                    if let Some(e) = err {
-                        return Err(e);
-                    }
                     let flops = flops_b(&c, x.n_batch(), x.n_other, x.n_map, x.n_tl);
-                    let (median, min, max, std) = stats(ms);
-                    rows.push(BenchRow {
-                        variant,
-                        agents,
-                        median_ms: median,
-                        min_ms: min,
-                        max_ms: max,
-                        std_ms: std,
-                        peak_rss_mib: peak,
-                        flops,
-                        gflops_per_s: flops / (median * 1e6),
-                    });
-                    if let Some(r) = rows.last() {
-                        on_row(r);
-                    }
+                    let row = measure(cfg, variant, agents, flops, || {
+                        let out = model.forward(&x.to_batch(&c, &device)?);
+                        let _ = to_vec(out.conf_logits);
+                        let _ = to_vec(out.pred);
+                        Ok(())
+                    })?;
+                    on_row(&row);
+                    rows.push(row);
                 }
             }
         }
     }
     Ok(BenchReport {
         rows,
-        threads: std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1),
+        threads: rayon::current_num_threads(),
     })
 }

@@ -78,6 +78,19 @@ pub struct ModelAConfig {
     /// padding; NaN for a sample without padding). Default off.
     #[serde(default)]
     pub legacy_inverted_red_mask: bool,
+    /// Dropout rate of the training forward ([`crate::RedMotionA::forward_train`]) after every
+    /// attention / feed-forward sublayer and in the CrossTransformer (reference: 0.1). Inference
+    /// ([`crate::RedMotionA::forward`]) never drops.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+}
+
+fn default_dropout() -> f64 {
+    0.1
+}
+
+fn default_geglu_dropout() -> f64 {
+    0.2
 }
 
 impl ModelAConfig {
@@ -112,6 +125,7 @@ impl ModelAConfig {
             z_dim: 512,
             learned_feats: 16,
             legacy_inverted_red_mask: false,
+            dropout: default_dropout(),
         }
     }
 
@@ -146,6 +160,7 @@ impl ModelAConfig {
             z_dim: 16,
             learned_feats: 4,
             legacy_inverted_red_mask: false,
+            dropout: default_dropout(),
         }
     }
 
@@ -182,6 +197,9 @@ impl ModelAConfig {
         }
         if self.pred_3_points && self.horizon < 80 {
             return bad("pred_3_points needs horizon 80");
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout must be in [0, 1)");
         }
         Ok(())
     }
@@ -235,6 +253,13 @@ pub struct ModelBConfig {
     pub horizon: usize,
     /// Prediction subsampling r (predict horizon/r steps, linearly upsampled) (1).
     pub subsampling: usize,
+    /// Dropout rate of the training forward ([`crate::RedMotionB::forward_train`]) in the HPTR
+    /// blocks and the CrossTransformer (reference: 0.1). Inference never drops.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// Dropout rate after the GEGLU gating in the training forward (reference: 0.2).
+    #[serde(default = "default_geglu_dropout")]
+    pub geglu_dropout: f64,
 }
 
 impl ModelBConfig {
@@ -263,6 +288,8 @@ impl ModelBConfig {
             proposals: 6,
             horizon: 80,
             subsampling: 1,
+            dropout: default_dropout(),
+            geglu_dropout: default_geglu_dropout(),
         }
     }
 
@@ -291,6 +318,8 @@ impl ModelBConfig {
             proposals: 3,
             horizon: 10,
             subsampling: 1,
+            dropout: default_dropout(),
+            geglu_dropout: default_geglu_dropout(),
         }
     }
 
@@ -319,6 +348,9 @@ impl ModelBConfig {
         }
         if !(self.hidden / self.local_heads).is_multiple_of(2) {
             return bad("LocalMHA head width must be even (rotary)");
+        }
+        if !(0.0..1.0).contains(&self.dropout) || !(0.0..1.0).contains(&self.geglu_dropout) {
+            return bad("dropout and geglu_dropout must be in [0, 1)");
         }
         Ok(())
     }

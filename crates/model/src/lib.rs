@@ -8,6 +8,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod device;
 pub mod error;
 pub mod infer;
 pub mod inputs;
@@ -17,6 +18,7 @@ pub mod model_a;
 pub mod model_b;
 pub mod mpa;
 mod nn;
+mod parallel;
 pub mod store;
 mod weights;
 

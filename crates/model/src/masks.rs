@@ -19,6 +19,16 @@ pub struct LocalMask<const D: usize> {
     pub keep: Tensor<D>,
 }
 
+impl<const D: usize> LocalMask<D> {
+    /// Rows `start..start + len` (dim 0).
+    pub fn rows(&self, start: usize, len: usize) -> Self {
+        Self {
+            bias: self.bias.clone().narrow(0, start, len),
+            keep: self.keep.clone().narrow(0, start, len),
+        }
+    }
+}
+
 fn local_mask<const D: usize>(bias: Vec<f32>, shape: [usize; D], device: &Device) -> LocalMask<D> {
     let keep = bias
         .iter()

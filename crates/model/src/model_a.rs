@@ -9,11 +9,10 @@ use crate::error::{ModelError, Result};
 use crate::inputs::ModelAInputs;
 use crate::masks::{self, LocalMask};
 use crate::nn::{
-    BlockLocalAttn, CrossTransformer, Emb, Lin, Norm, PostNormAttn, PostNormFfn, PostNormLayer,
-    constant, host, host_int,
+    BlockLocalAttn, CrossTransformer, Dropout, Emb, Lin, Norm, PostNormAttn, PostNormFfn,
+    PostNormLayer, constant, host, host_int,
 };
-use crate::store::TensorMap;
-use crate::weights::{self, Layout, Named, ParamVisitor, join};
+use crate::weights::{Layout, Named, ParamVisitor, join};
 
 /// One post-norm block-local transformer layer (`road_env_encoder.encoder.layers.i`).
 #[derive(Module, Debug)]
@@ -24,11 +23,11 @@ pub(crate) struct LocalLayer {
 }
 
 impl LocalLayer {
-    /// x: [B, N, D], mask: [B, W, 1, 3w] -> [B, N, D]
-    fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>) -> Tensor<3> {
+    /// x: [B, N, D], mask: [B, W, 1, 3w] -> [B, N, D]; `drop` on both sublayer outputs.
+    fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>, drop: Dropout) -> Tensor<3> {
         let a = self.attention.forward(x.clone(), mask);
-        let x = self.attention_norm.forward(x + a);
-        self.feed_forward.forward(x)
+        let x = self.attention_norm.forward(x + drop.apply(a));
+        self.feed_forward.forward(x, drop)
     }
 }
 
@@ -239,6 +238,8 @@ impl Named for RedMotionA {
     }
 }
 
+crate::weights::impl_weight_io!(RedMotionA, ModelAConfig);
+
 /// Model A inputs as device tensors (built once by [`ModelAInputs::to_batch`]).
 #[derive(Debug, Clone)]
 pub struct ABatch {
@@ -296,6 +297,57 @@ pub struct AIntermediates {
     pub pooled: Tensor<2>,
     /// [B, K + K·P·2] head output.
     pub head_out: Tensor<2>,
+}
+
+impl ABatch {
+    /// Rows `start..end` of the batch (all tensors narrowed along dim 0, no copy).
+    pub fn rows(&self, start: usize, end: usize) -> ABatch {
+        let len = end - start;
+        ABatch {
+            env_idx: self.env_idx.clone().narrow(0, start, len),
+            env_pos: self.env_pos.clone().narrow(0, start, len),
+            env_idx_b: self
+                .env_idx_b
+                .as_ref()
+                .map(|t| t.clone().narrow(0, start, len)),
+            env_pos_b: self
+                .env_pos_b
+                .as_ref()
+                .map(|t| t.clone().narrow(0, start, len)),
+            local_mask: self.local_mask.rows(start, len),
+            red_bias: self.red_bias.clone().narrow(0, start, len),
+            ego_idx: self.ego_idx.clone().narrow(0, start, len),
+            ego_pos: self.ego_pos.clone().narrow(0, start, len),
+            ego_time: self.ego_time.clone().narrow(0, start, len),
+            batch: len,
+        }
+    }
+}
+
+impl AOutput {
+    /// Concatenate per-row outputs along the batch axis.
+    fn cat(parts: Vec<AOutput>) -> AOutput {
+        macro_rules! cat {
+            ($($f:ident).+) => {
+                Tensor::cat(parts.iter().map(|p| p.$($f).+.clone()).collect(), 0)
+            };
+        }
+        AOutput {
+            conf_logits: cat!(conf_logits),
+            traj: cat!(traj),
+            inter: AIntermediates {
+                token_embeddings: cat!(inter.token_embeddings),
+                local_tokens: cat!(inter.local_tokens),
+                red_tokens: cat!(inter.red_tokens),
+                traj_tokens: cat!(inter.traj_tokens),
+                fused_traj_tokens: cat!(inter.fused_traj_tokens),
+                cross_fusion_small: cat!(inter.cross_fusion_small),
+                cross_fusion_large_cls: cat!(inter.cross_fusion_large_cls),
+                pooled: cat!(inter.pooled),
+                head_out: cat!(inter.head_out),
+            },
+        }
+    }
 }
 
 impl ModelAInputs {
@@ -409,42 +461,6 @@ impl RedMotionA {
         })
     }
 
-    /// Build the model and load weights from a [`TensorMap`] with the reference key names.
-    pub fn from_tensors(config: &ModelAConfig, map: &TensorMap, device: &Device) -> Result<Self> {
-        let mut m = Self::new(config, device)?;
-        weights::load_into(&mut m, map, device)?;
-        Ok(m)
-    }
-
-    /// Load weights from a safetensors or `.ckpt` file.
-    pub fn load(
-        config: &ModelAConfig,
-        path: impl AsRef<std::path::Path>,
-        device: &Device,
-    ) -> Result<Self> {
-        Self::from_tensors(config, &TensorMap::read_weights(path)?, device)
-    }
-
-    /// All weights under the reference key names.
-    pub fn to_tensors(&self) -> TensorMap {
-        weights::export(&mut self.clone())
-    }
-
-    /// Save as safetensors under the reference key names (PyTorch-loadable).
-    pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<()> {
-        self.to_tensors().write_safetensors(path)
-    }
-
-    /// `(key, shape)` of every tensor in this model's state dict.
-    pub fn keys(&self) -> Vec<(String, Vec<usize>)> {
-        weights::list_keys(&mut self.clone())
-    }
-
-    /// Gradients of every parameter that received one, under the reference key names.
-    pub fn grads(&self, grads: &burn::tensor::Gradients) -> TensorMap {
-        weights::export_grads(&mut self.clone(), grads)
-    }
-
     /// The configuration.
     pub fn config(&self) -> &ModelAConfig {
         &self.config
@@ -469,6 +485,16 @@ impl RedMotionA {
         pos: Tensor<3>,
         mask: &LocalMask<4>,
     ) -> (Tensor<3>, Tensor<3>) {
+        self.encode_env_with(idx, pos, mask, Dropout::default())
+    }
+
+    fn encode_env_with(
+        &self,
+        idx: Tensor<2, Int>,
+        pos: Tensor<3>,
+        mask: &LocalMask<4>,
+        drop: Dropout,
+    ) -> (Tensor<3>, Tensor<3>) {
         // padding_idx = last row: used in the forward, never receives a gradient.
         let w = self.env_embedding.table();
         let [rows, cols] = w.dims();
@@ -483,56 +509,97 @@ impl RedMotionA {
         let x0 = self.env_to_dim.forward(Tensor::cat(vec![e, pos], 2));
         let mut x = x0.clone();
         for l in &self.env_layers {
-            x = l.forward(x, mask);
+            x = l.forward(x, mask, drop);
         }
         (x0, x)
     }
 
     /// Parallel (RED) decoder. local: [B, N, D], key bias [B, 1, 1, N] -> RED tokens [B, R, D]
     pub fn red_decode(&self, local: Tensor<3>, red_bias: Tensor<4>) -> Tensor<3> {
+        self.red_decode_with(local, red_bias, Dropout::default())
+    }
+
+    fn red_decode_with(&self, local: Tensor<3>, red_bias: Tensor<4>, drop: Dropout) -> Tensor<3> {
         let b = local.dims()[0];
         let legacy = self.config.legacy_inverted_red_mask;
         let q = Tensor::cat(vec![self.red_semantic.table(), self.red_pos.table()], 1);
         let [r, d] = q.dims();
         let mut t = q.unsqueeze_dim::<3>(0).expand([b, r, d]);
         for l in &self.decoder_layers {
-            t = l.self_attn.forward_self(t);
+            t = l.self_attn.forward_self(t, drop);
             // the legacy inverted mask keeps PyTorch 1.13's NaN for samples without padding
             t = l
                 .cross_attn
-                .forward_with(t, local.clone(), Some(red_bias.clone()), legacy);
-            t = l.feed_forward.forward(t);
+                .forward_with(t, local.clone(), Some(red_bias.clone()), legacy, drop);
+            t = l.feed_forward.forward(t, drop);
         }
         self.decoder_linear.forward(t)
     }
 
     /// Trajectory encoder. -> [B, T, D]
     pub fn encode_traj(&self, idx: Tensor<2, Int>, pos: Tensor<3>, time: Tensor<3>) -> Tensor<3> {
+        self.encode_traj_with(idx, pos, time, Dropout::default())
+    }
+
+    fn encode_traj_with(
+        &self,
+        idx: Tensor<2, Int>,
+        pos: Tensor<3>,
+        time: Tensor<3>,
+        drop: Dropout,
+    ) -> Tensor<3> {
         let e = self.traj_embedding.forward(idx);
         let mut x = self.traj_to_dim.forward(Tensor::cat(vec![e, pos, time], 2));
         for l in &self.traj_layers {
-            x = l.forward_self(x);
+            x = l.forward_self(x, drop);
         }
         self.traj_linear.forward(x)
     }
 
-    /// Full fine-tuning forward.
+    /// Full fine-tuning forward (inference mode: no dropout).
+    ///
+    /// Outside autodiff the batch is split into row chunks that run in parallel on the rayon
+    /// pool (every sample is independent), which keeps both the elementwise ops (single-threaded
+    /// in burn's CPU backend) and the per-op buffers small; the result is the same as one pass.
     pub fn forward(&self, batch: &ABatch) -> AOutput {
+        let b = batch.batch;
+        let drop = Dropout::default();
+        if !crate::parallel::splittable(&batch.env_pos) || b <= 1 {
+            return self.forward_rows(batch, drop);
+        }
+        let parts =
+            crate::parallel::map_row_chunks(b, |s, e| self.forward_rows(&batch.rows(s, e), drop));
+        AOutput::cat(parts)
+    }
+
+    /// Training forward: as [`Self::forward`] with the reference's dropout
+    /// ([`ModelAConfig::dropout`]) after every attention / feed-forward sublayer and in the
+    /// CrossTransformer (attention weights and output projection). Random masks come from
+    /// burn's seeded generator ([`burn::tensor::Device::seed`]). With `dropout = 0` it equals
+    /// [`Self::forward`]. Runs as one pass (no row-chunk parallelism), on any device.
+    pub fn forward_train(&self, batch: &ABatch) -> AOutput {
+        self.forward_rows(batch, Dropout::new(self.config.dropout))
+    }
+
+    /// One pass over all rows of `batch`.
+    fn forward_rows(&self, batch: &ABatch, drop: Dropout) -> AOutput {
         let c = &self.config;
-        let (token_embeddings, local) = self.encode_env(
+        let (token_embeddings, local) = self.encode_env_with(
             batch.env_idx.clone(),
             batch.env_pos.clone(),
             &batch.local_mask,
+            drop,
         );
-        let red = self.red_decode(local.clone(), batch.red_bias.clone());
-        let traj = self.encode_traj(
+        let red = self.red_decode_with(local.clone(), batch.red_bias.clone(), drop);
+        let traj = self.encode_traj_with(
             batch.ego_idx.clone(),
             batch.ego_pos.clone(),
             batch.ego_time.clone(),
+            drop,
         );
         let mut fused = traj.clone();
         for l in &self.fusion_layers {
-            fused = l.forward(fused, local.clone());
+            fused = l.forward(fused, local.clone(), drop);
         }
         let b = batch.batch;
         let d = c.dim;
@@ -548,7 +615,7 @@ impl RedMotionA {
             .expand([b, 1, d]);
         let small = Tensor::cat(vec![tok0, fused.clone()], 1);
         let large = Tensor::cat(vec![tok1, red.clone()], 1);
-        let (small, large) = self.cross.forward(small, large);
+        let (small, large) = self.cross.forward(small, large, drop);
         let large_cls = large.slice([0..b, 0..1, 0..d]);
         let pooled = Tensor::cat(vec![small.clone(), large_cls.clone()], 1)
             .mean_dim(1)

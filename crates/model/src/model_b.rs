@@ -7,9 +7,10 @@ use crate::config::ModelBConfig;
 use crate::error::Result;
 use crate::inputs::ModelBInputs;
 use crate::masks::{self, LocalMask};
-use crate::nn::{CrossTransformer, GegluFfn, HptrLayer, HptrMask, HptrMlp, LocalMha, host, normal};
-use crate::store::TensorMap;
-use crate::weights::{self, Layout, Named, ParamVisitor, join};
+use crate::nn::{
+    CrossTransformer, Dropout, GegluFfn, HptrLayer, HptrMask, HptrMlp, LocalMha, host, normal,
+};
+use crate::weights::{Layout, Named, ParamVisitor, join};
 
 /// One local encoder block: `x += LocalMHA(x); x += GEGLU(x)`.
 #[derive(Module, Debug)]
@@ -114,6 +115,8 @@ impl Named for RedMotionB {
     }
 }
 
+crate::weights::impl_weight_io!(RedMotionB, ModelBConfig);
+
 /// Model B inputs as device tensors (built once by [`ModelBInputs::to_batch`]).
 #[derive(Debug, Clone)]
 pub struct BBatch {
@@ -186,6 +189,94 @@ pub struct BIntermediates {
     pub anchor_tokens: Tensor<3>,
 }
 
+impl HptrMask {
+    /// Rows `start..start + len` (dim 0).
+    fn rows(&self, start: usize, len: usize) -> Self {
+        Self {
+            bias: self.bias.clone().narrow(0, start, len),
+            any: self.any.clone().narrow(0, start, len),
+        }
+    }
+}
+
+impl BBatch {
+    /// Target rows `start..end` (rows are `scene * n_target + target`) as a batch of one scene
+    /// with `end - start` targets; tensors are narrowed along dim 0 (no copy).
+    pub fn rows(&self, start: usize, end: usize) -> BBatch {
+        let len = end - start;
+        let nb = self.scenes * self.n_target;
+        let n_ctx = self.context_valid.len() / nb.max(1);
+        let cut3 = |t: &Tensor<3>| t.clone().narrow(0, start, len);
+        let cut4 = |t: &Tensor<4>| t.clone().narrow(0, start, len);
+        BBatch {
+            scenes: 1,
+            n_target: len,
+            n_map: self.n_map,
+            n_tl: self.n_tl,
+            valid: self.valid[start..end].to_vec(),
+            target_attr: cut3(&self.target_attr),
+            target_keep: cut3(&self.target_keep),
+            target_mask: self.target_mask.rows(start, len),
+            other_attr: cut3(&self.other_attr),
+            other_keep: cut3(&self.other_keep),
+            map_attr: cut4(&self.map_attr),
+            map_keep: cut4(&self.map_keep),
+            tl_attr: cut4(&self.tl_attr),
+            tl_keep: cut4(&self.tl_keep),
+            local_attn_mask: self.local_attn_mask.rows(start, len),
+            local_mask: self.local_mask.rows(start, len),
+            valid_f: cut3(&self.valid_f),
+            type_f: self.type_f.clone().narrow(0, start, len),
+            ctx_mask: self.ctx_mask.rows(start, len),
+            latent_mask: self.latent_mask.rows(start, len),
+            context_valid: self.context_valid[start * n_ctx..end * n_ctx].to_vec(),
+        }
+    }
+}
+
+impl BOutput {
+    /// Concatenate the outputs of consecutive row chunks and give them the shape of `x`.
+    fn cat(parts: Vec<BOutput>, x: &BBatch) -> BOutput {
+        macro_rules! cat {
+            ($($f:ident).+) => {
+                Tensor::cat(parts.iter().map(|p| p.$($f).+.clone()).collect(), 0)
+            };
+        }
+        let flat4 = |p: &BOutput| {
+            let [_, s, t, k] = p.conf_logits.dims();
+            p.conf_logits.clone().reshape([s * t, k])
+        };
+        let flat6 = |p: &BOutput| {
+            let [_, s, t, k, h, f] = p.pred.dims();
+            p.pred.clone().reshape([s * t, k, h, f])
+        };
+        let conf: Tensor<2> = Tensor::cat(parts.iter().map(flat4).collect(), 0);
+        let pred: Tensor<4> = Tensor::cat(parts.iter().map(flat6).collect(), 0);
+        let [_, k] = conf.dims();
+        let [_, _, h, f] = pred.dims();
+        BOutput {
+            valid: x.valid.clone(),
+            conf_logits: conf.reshape([1, x.scenes, x.n_target, k]),
+            pred: pred.reshape([1, x.scenes, x.n_target, k, h, f]),
+            inter: BIntermediates {
+                fc_target: cat!(inter.fc_target),
+                fc_other: cat!(inter.fc_other),
+                fc_map: cat!(inter.fc_map),
+                fc_tl: cat!(inter.fc_tl),
+                traj_tokens: cat!(inter.traj_tokens),
+                local_tokens: cat!(inter.local_tokens),
+                red_tokens: cat!(inter.red_tokens),
+                cross_fusion_small: cat!(inter.cross_fusion_small),
+                cross_fusion_large_cls: cat!(inter.cross_fusion_large_cls),
+                context_tokens: cat!(inter.context_tokens),
+                latents_after_cross: cat!(inter.latents_after_cross),
+                latents: cat!(inter.latents),
+                anchor_tokens: cat!(inter.anchor_tokens),
+            },
+        }
+    }
+}
+
 fn gather_last_step(v: &[f32], rows: usize, t: usize, f: usize) -> Vec<f32> {
     let mut out = Vec::with_capacity(rows * f);
     for r in 0..rows {
@@ -197,6 +288,15 @@ fn gather_last_step(v: &[f32], rows: usize, t: usize, f: usize) -> Vec<f32> {
 
 fn bool_f32(v: &[bool]) -> Vec<f32> {
     v.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect()
+}
+
+/// Dropout of one model-B forward (all zero in inference).
+#[derive(Clone, Copy, Debug, Default)]
+struct BDropout {
+    /// HPTR blocks and CrossTransformer.
+    tf: Dropout,
+    /// After the GEGLU gating.
+    geglu: Dropout,
 }
 
 impl ModelBInputs {
@@ -321,49 +421,42 @@ impl RedMotionB {
         })
     }
 
-    /// Build and load weights from a [`TensorMap`] with the reference key names.
-    pub fn from_tensors(c: &ModelBConfig, map: &TensorMap, device: &Device) -> Result<Self> {
-        let mut m = Self::new(c, device)?;
-        weights::load_into(&mut m, map, device)?;
-        Ok(m)
-    }
-
-    /// Load from safetensors or a Lightning `.ckpt`.
-    pub fn load(
-        c: &ModelBConfig,
-        path: impl AsRef<std::path::Path>,
-        device: &Device,
-    ) -> Result<Self> {
-        Self::from_tensors(c, &TensorMap::read_weights(path)?, device)
-    }
-
-    /// All weights under the reference key names.
-    pub fn to_tensors(&self) -> TensorMap {
-        weights::export(&mut self.clone())
-    }
-
-    /// Save as safetensors under the reference key names.
-    pub fn save(&self, path: impl AsRef<std::path::Path>) -> Result<()> {
-        self.to_tensors().write_safetensors(path)
-    }
-
-    /// `(key, shape)` of every tensor.
-    pub fn keys(&self) -> Vec<(String, Vec<usize>)> {
-        weights::list_keys(&mut self.clone())
-    }
-
-    /// Gradients of every parameter that received one, under the reference key names.
-    pub fn grads(&self, grads: &burn::tensor::Gradients) -> TensorMap {
-        weights::export_grads(&mut self.clone(), grads)
-    }
-
     /// The configuration.
     pub fn config(&self) -> &ModelBConfig {
         &self.config
     }
 
-    /// Full forward.
+    /// Full forward (inference mode: no dropout).
+    ///
+    /// Outside autodiff the target rows are split into chunks that run in parallel on the rayon
+    /// pool (every target row is independent); the result is the same as one pass.
     pub fn forward(&self, x: &BBatch) -> BOutput {
+        let nb = x.scenes * x.n_target;
+        let drop = BDropout::default();
+        if !crate::parallel::splittable(&x.target_attr) || nb <= 1 {
+            return self.forward_rows(x, drop);
+        }
+        let parts =
+            crate::parallel::map_row_chunks(nb, |s, e| self.forward_rows(&x.rows(s, e), drop));
+        BOutput::cat(parts, x)
+    }
+
+    /// Training forward: as [`Self::forward`] with the reference's dropout —
+    /// [`ModelBConfig::dropout`] in every HPTR block (attention weights, attention outputs, both
+    /// FFN stages) and the CrossTransformer, [`ModelBConfig::geglu_dropout`] after the GEGLU
+    /// gating (LocalMHA has none, as in the reference). Random masks come from burn's seeded
+    /// generator ([`burn::tensor::Device::seed`]). With both rates 0 it equals [`Self::forward`].
+    /// Runs as one pass (no row-chunk parallelism), on any device.
+    pub fn forward_train(&self, x: &BBatch) -> BOutput {
+        let drop = BDropout {
+            tf: Dropout::new(self.config.dropout),
+            geglu: Dropout::new(self.config.geglu_dropout),
+        };
+        self.forward_rows(x, drop)
+    }
+
+    /// One pass over all rows of `x`.
+    fn forward_rows(&self, x: &BBatch, drop: BDropout) -> BOutput {
         let c = &self.config;
         let d = c.hidden;
         let nb = x.scenes * x.n_target;
@@ -397,19 +490,20 @@ impl RedMotionB {
                 target,
                 Some(&x.target_mask),
                 Some(&x.target_keep),
+                drop.tf,
             );
         }
 
         let mut local = Tensor::cat(vec![map_emb, other_emb], 1);
         for blk in &self.local_encoder {
             local = local.clone() + blk.attn.forward(local.clone(), &x.local_attn_mask);
-            local = local.clone() + blk.ffn.forward(local);
+            local = local.clone() + blk.ffn.forward(local, drop.geglu);
         }
 
         let r = c.red_tokens;
         let mut red = self.red_anchors.val().expand([nb, r, d]) * x.valid_f.clone();
         for layer in &self.red_decoder {
-            red = layer.forward(red, local.clone(), Some(&x.local_mask), None);
+            red = layer.forward(red, local.clone(), Some(&x.local_mask), None, drop.tf);
         }
 
         let lg = self
@@ -424,7 +518,7 @@ impl RedMotionB {
             .expand([nb, 1, d]);
         let small = Tensor::cat(vec![lg, target.clone()], 1);
         let large = Tensor::cat(vec![gl, red.clone()], 1);
-        let (small, large) = self.cross.forward(small, large);
+        let (small, large) = self.cross.forward(small, large, drop.tf);
         let large_cls = large.slice([0..nb, 0..1, 0..d]);
 
         let context = Tensor::cat(
@@ -440,19 +534,19 @@ impl RedMotionB {
 
         let q = c.latents;
         let lq = self.latent_query.val().expand([nb, q, d]) * x.valid_f.clone();
-        let lat_cross = self
-            .tf_latent_cross
-            .forward(lq, context.clone(), Some(&x.ctx_mask), None);
+        let lat_cross =
+            self.tf_latent_cross
+                .forward(lq, context.clone(), Some(&x.ctx_mask), None, drop.tf);
         let mut lat = lat_cross.clone();
         for layer in &self.tf_latent_self {
-            lat = layer.forward(lat, lat_cross.clone(), None, None);
+            lat = layer.forward(lat, lat_cross.clone(), None, None, drop.tf);
         }
 
         let k = c.proposals;
         let anchors = self.anchors.val().reshape([3, k * d]);
         let mut a = x.type_f.clone().matmul(anchors).reshape([nb, k, d]) * x.valid_f.clone();
         for layer in &self.tf_anchor {
-            a = layer.forward(a, lat.clone(), Some(&x.latent_mask), None);
+            a = layer.forward(a, lat.clone(), Some(&x.latent_mask), None, drop.tf);
         }
 
         let n_pred = c.n_pred_steps();

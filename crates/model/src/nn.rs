@@ -151,6 +151,42 @@ impl Named for Emb {
     }
 }
 
+/// Dropout of one forward pass: rate 0 (the inference default) is the identity.
+///
+/// Active only in the training forwards (`forward_train`), never in inference.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Dropout {
+    p: f64,
+}
+
+impl Dropout {
+    /// Dropout with drop probability `p` (clamped to [0, 1]).
+    pub(crate) fn new(p: f64) -> Self {
+        Self {
+            p: p.clamp(0.0, 1.0),
+        }
+    }
+
+    /// Whether this dropout changes anything.
+    pub(crate) fn active(self) -> bool {
+        self.p > 0.0
+    }
+
+    /// Zero each element with probability p and scale the kept ones by 1/(1-p).
+    /// x: any shape -> same shape
+    pub(crate) fn apply<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
+        if !self.active() {
+            return x;
+        }
+        if self.p >= 1.0 {
+            return x.zeros_like();
+        }
+        let keep = 1.0 - self.p;
+        let m = x.random_like(Distribution::Bernoulli(keep));
+        x * m.div_scalar(keep)
+    }
+}
+
 /// Split heads. x: [B, L, H*dh] -> [B, H, L, dh]
 fn heads(x: Tensor<3>, h: usize) -> Tensor<4> {
     let [b, l, d] = x.dims();
@@ -164,13 +200,15 @@ fn merge(x: Tensor<4>) -> Tensor<3> {
 }
 
 /// Scaled dot-product attention with an optional additive bias, decomposed into
-/// matmul/softmax (exact PyTorch semantics, including NaN for rows whose keys are all `-inf`).
+/// matmul/softmax (exact PyTorch semantics, including NaN for rows whose keys are all `-inf`);
+/// `drop` acts on the attention weights (training only).
 /// q: [B, H, Lq, dh], k/v: [B, H, Lk, dh], bias: broadcastable to [B, H, Lq, Lk] -> [B, H, Lq, dh]
 pub(crate) fn sdpa_decomposed(
     q: Tensor<4>,
     k: Tensor<4>,
     v: Tensor<4>,
     bias: Option<Tensor<4>>,
+    drop: Dropout,
 ) -> Tensor<4> {
     let dh = q.dims()[3];
     let scale = 1.0 / (dh as f32).sqrt();
@@ -178,16 +216,23 @@ pub(crate) fn sdpa_decomposed(
     if let Some(b) = bias {
         s = s + b;
     }
-    softmax(s, 3).matmul(v)
+    drop.apply(softmax(s, 3)).matmul(v)
 }
 
 /// Scaled dot-product attention: burn's fused kernel outside autodiff, the decomposed form
 /// under autodiff. Rows without any finite logit give 0 (fused) instead of NaN, so callers
 /// that must reproduce PyTorch's NaN use [`sdpa_decomposed`].
 /// q: [B, H, Lq, dh], k/v: [B, H, Lk, dh], bias: broadcastable to [B, H, Lq, Lk] -> [B, H, Lq, dh]
-pub(crate) fn sdpa(q: Tensor<4>, k: Tensor<4>, v: Tensor<4>, bias: Option<Tensor<4>>) -> Tensor<4> {
-    if q.is_autodiff() {
-        return sdpa_decomposed(q, k, v, bias);
+/// `drop` acts on the attention weights (training only; forces the decomposed form).
+pub(crate) fn sdpa(
+    q: Tensor<4>,
+    k: Tensor<4>,
+    v: Tensor<4>,
+    bias: Option<Tensor<4>>,
+    drop: Dropout,
+) -> Tensor<4> {
+    if q.is_autodiff() || drop.active() {
+        return sdpa_decomposed(q, k, v, bias, drop);
     }
     tmod::attention(q, k, v, None, bias, AttentionModuleOptions::default())
 }
@@ -226,8 +271,14 @@ impl PackedAttn {
         tmod::linear(x, w, Some(b))
     }
 
-    /// Self-attention with one packed projection. x: [B, L, D] -> [B, L, D]
-    pub(crate) fn forward_self(&self, x: Tensor<3>, bias: Option<Tensor<4>>) -> Tensor<3> {
+    /// Self-attention with one packed projection; `drop` on the attention weights.
+    /// x: [B, L, D] -> [B, L, D]
+    pub(crate) fn forward_self(
+        &self,
+        x: Tensor<3>,
+        bias: Option<Tensor<4>>,
+        drop: Dropout,
+    ) -> Tensor<3> {
         let qkv = tmod::linear(x, self.in_w.val(), Some(self.in_b.val())).chunk(3, 2);
         let h = self.heads;
         let o = sdpa(
@@ -235,19 +286,22 @@ impl PackedAttn {
             heads(qkv[1].clone(), h),
             heads(qkv[2].clone(), h),
             bias,
+            drop,
         );
         self.out.forward(merge(o))
     }
 
-    /// Attention of queries `xq` over keys/values `xkv`; `bias` broadcastable to [B, H, Lq, Lk].
+    /// Attention of queries `xq` over keys/values `xkv`; `bias` broadcastable to [B, H, Lq, Lk];
+    /// `drop` on the attention weights.
     /// xq: [B, Lq, D], xkv: [B, Lk, D] -> [B, Lq, D]
     pub(crate) fn forward(
         &self,
         xq: Tensor<3>,
         xkv: Tensor<3>,
         bias: Option<Tensor<4>>,
+        drop: Dropout,
     ) -> Tensor<3> {
-        self.forward_with(xq, xkv, bias, false)
+        self.forward_with(xq, xkv, bias, false, drop)
     }
 
     /// As [`Self::forward`]; `exact_nan` keeps PyTorch's NaN for fully blocked rows.
@@ -257,6 +311,7 @@ impl PackedAttn {
         xkv: Tensor<3>,
         bias: Option<Tensor<4>>,
         exact_nan: bool,
+        drop: Dropout,
     ) -> Tensor<3> {
         let d = self.in_w.dims()[0];
         let q = self.proj(xq, 0, d);
@@ -267,6 +322,7 @@ impl PackedAttn {
             heads(kv[0].clone(), self.heads),
             heads(kv[1].clone(), self.heads),
             bias,
+            drop,
         );
         self.out.forward(merge(o))
     }
@@ -498,12 +554,22 @@ impl GegluFfn {
             l2: Lin::new(inner, d, false, device),
         }
     }
-    /// x: [B, N, D] -> [B, N, D] (the residual is added by the caller)
-    pub(crate) fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let h = self.l1.forward(self.norm.forward(x));
-        let parts = h.chunk(2, 2);
-        let g = parts[0].clone() * gelu(parts[1].clone());
-        self.l2.forward(g)
+    /// x: [B, N, D] -> [B, N, D] (the residual is added by the caller). `drop` acts after the
+    /// gating (training only).
+    pub(crate) fn forward(&self, x: Tensor<3>, drop: Dropout) -> Tensor<3> {
+        let x = self.norm.forward(x);
+        // The two halves of the first projection as separate (strided) weight views, so both
+        // products come out contiguous and GELU / the gating product run in place.
+        let w = self.l1.w.val();
+        let [d, two_f] = w.dims();
+        let f = two_f / 2;
+        let wx = w.clone().slice([0..d, 0..f]);
+        let wg = w.slice([0..d, f..two_f]);
+        by_row_chunks(x, |x| {
+            let g =
+                tmod::linear(x.clone(), wx.clone(), None) * gelu(tmod::linear(x, wg.clone(), None));
+            self.l2.forward(drop.apply(g))
+        })
     }
 }
 
@@ -535,8 +601,9 @@ impl CrossAttn {
             heads,
         }
     }
+    /// `drop` acts on the attention weights and on the output projection (training only).
     /// cls: [B, 1, D], patches: [B, P, D] -> updated cls [B, 1, D] (residual included)
-    pub(crate) fn forward(&self, cls: Tensor<3>, patches: Tensor<3>) -> Tensor<3> {
+    pub(crate) fn forward(&self, cls: Tensor<3>, patches: Tensor<3>, drop: Dropout) -> Tensor<3> {
         let n = self.norm.forward(cls.clone());
         let ctx = Tensor::cat(vec![n.clone(), patches], 1);
         let q = self.to_q.forward(n);
@@ -546,8 +613,9 @@ impl CrossAttn {
             heads(kv[0].clone(), self.heads),
             heads(kv[1].clone(), self.heads),
             None,
+            drop,
         );
-        self.to_out.forward(merge(o)) + cls
+        drop.apply(self.to_out.forward(merge(o))) + cls
     }
 }
 
@@ -579,7 +647,12 @@ impl CrossTransformer {
         }
     }
     /// small: [B, 1+S, D], large: [B, 1+L, D] -> (small', large') with only the cls tokens updated
-    pub(crate) fn forward(&self, small: Tensor<3>, large: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
+    pub(crate) fn forward(
+        &self,
+        small: Tensor<3>,
+        large: Tensor<3>,
+        drop: Dropout,
+    ) -> (Tensor<3>, Tensor<3>) {
         let [b, ns, d] = small.dims();
         let nl = large.dims()[1];
         let mut s_cls = small.clone().slice([0..b, 0..1, 0..d]);
@@ -587,8 +660,8 @@ impl CrossTransformer {
         let mut l_cls = large.clone().slice([0..b, 0..1, 0..d]);
         let l_patch = large.slice([0..b, 1..nl, 0..d]);
         for (sm, lg) in self.sm.iter().zip(&self.lg) {
-            s_cls = sm.forward(s_cls, l_patch.clone());
-            l_cls = lg.forward(l_cls, s_patch.clone());
+            s_cls = sm.forward(s_cls, l_patch.clone(), drop);
+            l_cls = lg.forward(l_cls, s_patch.clone(), drop);
         }
         (
             Tensor::cat(vec![s_cls, s_patch], 1),
@@ -658,14 +731,16 @@ impl PostNormAttn {
             norm: Norm::new(d, 1e-5, device),
         }
     }
+    /// `drop` acts on the attention output before the residual (training only).
     /// q: [B, Lq, D], kv: [B, Lk, D], bias broadcastable to [B, H, Lq, Lk] -> [B, Lq, D]
     pub(crate) fn forward(
         &self,
         q: Tensor<3>,
         kv: Tensor<3>,
         bias: Option<Tensor<4>>,
+        drop: Dropout,
     ) -> Tensor<3> {
-        self.forward_with(q, kv, bias, false)
+        self.forward_with(q, kv, bias, false, drop)
     }
 
     /// As [`Self::forward`]; `exact_nan` keeps PyTorch's NaN for fully blocked rows.
@@ -675,15 +750,21 @@ impl PostNormAttn {
         kv: Tensor<3>,
         bias: Option<Tensor<4>>,
         exact_nan: bool,
+        drop: Dropout,
     ) -> Tensor<3> {
-        let a = self.sublayer.forward_with(q.clone(), kv, bias, exact_nan);
-        self.norm.forward(q + a)
+        // torch MHA's own attention dropout is 0 in the reference
+        let a = self
+            .sublayer
+            .forward_with(q.clone(), kv, bias, exact_nan, Dropout::default());
+        self.norm.forward(q + drop.apply(a))
     }
 
     /// Self-attention variant. x: [B, L, D] -> [B, L, D]
-    pub(crate) fn forward_self(&self, x: Tensor<3>) -> Tensor<3> {
-        let a = self.sublayer.forward_self(x.clone(), None);
-        self.norm.forward(x + a)
+    pub(crate) fn forward_self(&self, x: Tensor<3>, drop: Dropout) -> Tensor<3> {
+        let a = self
+            .sublayer
+            .forward_self(x.clone(), None, Dropout::default());
+        self.norm.forward(x + drop.apply(a))
     }
 }
 
@@ -692,6 +773,29 @@ impl Named for PostNormAttn {
         self.sublayer.visit_named(&join(prefix, "sublayer"), v);
         self.norm.visit_named(&join(prefix, "norm"), v);
     }
+}
+
+/// Rows per chunk of the row-chunked feed-forward layers: the wide hidden activations of one
+/// chunk stay in cache instead of streaming a `[rows, hidden]` buffer through memory.
+const FFN_CHUNK_ROWS: usize = 256;
+
+/// Apply a row-wise function to `x` in chunks of [`FFN_CHUNK_ROWS`] rows.
+/// x: [B, N, D] -> [B, N, D'] (f maps [r, D] -> [r, D'])
+pub(crate) fn by_row_chunks(x: Tensor<3>, f: impl Fn(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
+    let [b, n, d] = x.dims();
+    let rows = b * n;
+    let flat = x.reshape([rows, d]);
+    let out = if rows <= FFN_CHUNK_ROWS {
+        f(flat)
+    } else {
+        let parts = (0..rows)
+            .step_by(FFN_CHUNK_ROWS)
+            .map(|s| f(flat.clone().narrow(0, s, FFN_CHUNK_ROWS.min(rows - s))))
+            .collect();
+        Tensor::cat(parts, 0)
+    };
+    let d_out = out.dims()[1];
+    out.reshape([b, n, d_out])
 }
 
 /// Model A post-norm feed-forward sublayer: `y = LN(x + FFN(x))`.
@@ -708,10 +812,10 @@ impl PostNormFfn {
             norm: Norm::new(d, 1e-5, device),
         }
     }
-    /// x: [B, L, D] -> [B, L, D]
-    pub(crate) fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let f = self.sublayer.forward(x.clone());
-        self.norm.forward(x + f)
+    /// x: [B, L, D] -> [B, L, D]; `drop` acts on the sublayer output (training only).
+    pub(crate) fn forward(&self, x: Tensor<3>, drop: Dropout) -> Tensor<3> {
+        let f = by_row_chunks(x.clone(), |r| self.sublayer.forward(r));
+        self.norm.forward(x + drop.apply(f))
     }
 }
 
@@ -738,14 +842,16 @@ impl PostNormLayer {
             feed_forward: PostNormFfn::new(d, inner, device),
         }
     }
-    /// q: [B, Lq, D], kv: [B, Lk, D] -> [B, Lq, D]
-    pub(crate) fn forward(&self, q: Tensor<3>, kv: Tensor<3>) -> Tensor<3> {
-        self.feed_forward.forward(self.attn.forward(q, kv, None))
+    /// q: [B, Lq, D], kv: [B, Lk, D] -> [B, Lq, D]; `drop` on both sublayer outputs.
+    pub(crate) fn forward(&self, q: Tensor<3>, kv: Tensor<3>, drop: Dropout) -> Tensor<3> {
+        self.feed_forward
+            .forward(self.attn.forward(q, kv, None, drop), drop)
     }
 
     /// Self-attention variant. x: [B, L, D] -> [B, L, D]
-    pub(crate) fn forward_self(&self, x: Tensor<3>) -> Tensor<3> {
-        self.feed_forward.forward(self.attn.forward_self(x))
+    pub(crate) fn forward_self(&self, x: Tensor<3>, drop: Dropout) -> Tensor<3> {
+        self.feed_forward
+            .forward(self.attn.forward_self(x, drop), drop)
     }
 }
 
@@ -801,29 +907,32 @@ impl HptrLayer {
     }
 
     /// src: [B, Ls, D], tgt: [B, Lt, D], tgt_mask over Lt, src_keep: [B, Ls, 1] (1 = valid row)
-    /// -> [B, Ls, D]
+    /// -> [B, Ls, D]. `drop` acts on the attention weights, the attention outputs and both FFN
+    /// stages (training only).
     pub(crate) fn forward(
         &self,
         mut src: Tensor<3>,
         tgt: Tensor<3>,
         tgt_mask: Option<&HptrMask>,
         src_keep: Option<&Tensor<3>>,
+        drop: Dropout,
     ) -> Tensor<3> {
         if let (Some(a), Some(n)) = (&self.attn_src, &self.norm_src) {
             let s = n.forward(src.clone());
-            src = src + a.forward_self(s, None);
+            src = src + drop.apply(a.forward_self(s, None, drop));
         }
         let q = self.norm1.forward(src.clone());
         let kv = self.norm_tgt.forward(tgt);
-        let mut a = self.attn.forward(q, kv, tgt_mask.map(|m| m.bias.clone()));
+        let mut a = self
+            .attn
+            .forward(q, kv, tgt_mask.map(|m| m.bias.clone()), drop);
         if let Some(m) = tgt_mask {
             a = a * m.any.clone();
         }
-        src = src + a;
-        let f = self
-            .linear2
-            .forward(relu(self.linear1.forward(self.norm2.forward(src.clone()))));
-        src = src + f;
+        src = src + drop.apply(a);
+        let h = drop.apply(relu(self.linear1.forward(self.norm2.forward(src.clone()))));
+        let f = self.linear2.forward(h);
+        src = src + drop.apply(f);
         if let Some(keep) = src_keep {
             src = src * keep.clone();
         }

@@ -262,3 +262,58 @@ pub(crate) fn export_grads<N: Named>(block: &mut N, grads: &burn::tensor::Gradie
     block.visit_named("", &mut ex);
     ex.map
 }
+
+/// The weight I/O methods both networks share (written once): `from_tensors`, `load`,
+/// `to_tensors`, `save`, `keys`, `grads`, as inherent methods of `$model` built by
+/// `$model::new(&$config, device)`.
+macro_rules! impl_weight_io {
+    ($model:ident, $config:ident) => {
+        impl $model {
+            /// Build the model and load weights from a [`TensorMap`] with the reference key
+            /// names (missing, unexpected or mis-shaped keys are an error listing them).
+            pub fn from_tensors(
+                config: &$config,
+                map: &$crate::store::TensorMap,
+                device: &burn::tensor::Device,
+            ) -> $crate::error::Result<Self> {
+                let mut m = Self::new(config, device)?;
+                $crate::weights::load_into(&mut m, map, device)?;
+                Ok(m)
+            }
+
+            /// Load weights from a safetensors or Lightning `.ckpt` file.
+            pub fn load(
+                config: &$config,
+                path: impl AsRef<std::path::Path>,
+                device: &burn::tensor::Device,
+            ) -> $crate::error::Result<Self> {
+                Self::from_tensors(
+                    config,
+                    &$crate::store::TensorMap::read_weights(path)?,
+                    device,
+                )
+            }
+
+            /// All weights under the reference key names.
+            pub fn to_tensors(&self) -> $crate::store::TensorMap {
+                $crate::weights::export(&mut self.clone())
+            }
+
+            /// Save as safetensors under the reference key names (PyTorch-loadable).
+            pub fn save(&self, path: impl AsRef<std::path::Path>) -> $crate::error::Result<()> {
+                self.to_tensors().write_safetensors(path)
+            }
+
+            /// `(key, shape)` of every tensor in this model's state dict.
+            pub fn keys(&self) -> Vec<(String, Vec<usize>)> {
+                $crate::weights::list_keys(&mut self.clone())
+            }
+
+            /// Gradients of every parameter that received one, under the reference key names.
+            pub fn grads(&self, grads: &burn::tensor::Gradients) -> $crate::store::TensorMap {
+                $crate::weights::export_grads(&mut self.clone(), grads)
+            }
+        }
+    };
+}
+pub(crate) use impl_weight_io;

@@ -1,9 +1,14 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod demo;
+pub mod eval;
 pub mod evaluate;
 pub mod features;
 pub mod infer;
 pub mod inspect;
+pub mod predict;
+pub mod render;
 pub mod synth;
+pub mod train;
 pub mod validate_submission;

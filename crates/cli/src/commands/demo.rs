@@ -1,0 +1,284 @@
+//! `redmotion demo`: the first thing a new user runs. Generates a synthetic world (train,
+//! validation and held-out splits), trains a small RedMotion (variant A) on the CPU for a
+//! bounded time, evaluates it and the constant-velocity baseline on the held-out split with
+//! the official WOMD metrics, renders held-out scenes with its predictions, and writes
+//! `report.json`.
+//!
+//! The validation split picks the best checkpoint; the held-out split is only used for the
+//! final numbers, so they are not tuned on.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use predict::evaluate::{Evaluation, Evaluator};
+use predict::{ConstantVelocity, ModelAPredictor, Predictor};
+use scene::Scenario;
+use serde_json::json;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output folder (data, training run, pictures, report.json).
+    #[arg(long, default_value = "demo-out")]
+    pub out: PathBuf,
+    /// Training budget in minutes (the whole demo takes about a minute more).
+    #[arg(long, default_value_t = 8.0)]
+    pub minutes: f64,
+    /// Synthetic training scenes.
+    #[arg(long, default_value_t = 400)]
+    pub train_scenes: usize,
+    /// Synthetic validation scenes (best-checkpoint selection).
+    #[arg(long, default_value_t = 40)]
+    pub val_scenes: usize,
+    /// Synthetic held-out scenes (the reported metrics).
+    #[arg(long, default_value_t = 100)]
+    pub heldout_scenes: usize,
+    /// Held-out scenes rendered with predictions.
+    #[arg(long, default_value_t = 4)]
+    pub render: usize,
+    /// World seed (the splits use disjoint scene indices of one world).
+    #[arg(long, default_value_t = 2024)]
+    pub seed: u64,
+    /// Training configuration: a preset name or a TOML file.
+    #[arg(long, default_value = "demo-small")]
+    pub config: String,
+    /// Overrides of the training configuration, `key=value` (repeatable).
+    #[arg(long = "set")]
+    pub sets: Vec<String>,
+}
+
+/// One split of the synthetic world written as WOMD Scenario shards.
+struct Split {
+    name: &'static str,
+    dir: PathBuf,
+    first: u64,
+    count: usize,
+}
+
+fn write_split(world: &synth::SynthConfig, seed: u64, split: &Split) -> Result<Vec<Scenario>> {
+    // Scenes `first..first+count` of the world; written so that users can inspect, render
+    // and evaluate them with the other commands.
+    std::fs::create_dir_all(&split.dir)
+        .with_context(|| format!("creating {}", split.dir.display()))?;
+    let scenes: Vec<Scenario> = (0..split.count as u64)
+        .map(|i| synth::generate_scenario(world, seed, split.first + i))
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| format!("generating the {} split", split.name))?;
+    let path = split.dir.join(format!("{}.tfrecord", split.name));
+    scene::womd::write_scenarios(&path, &scenes)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(scenes)
+}
+
+fn evaluate_on(
+    predictor: &dyn Predictor,
+    scenes: &[Scenario],
+) -> Result<(Evaluation, Vec<predict::SceneForecast>)> {
+    let config = metrics::MotionMetricsConfig::challenge();
+    let mut ev = Evaluator::new(&config, true)?;
+    for part in scenes.chunks(32) {
+        ev.add(predictor, part)?;
+    }
+    Ok((ev.finish(), ev.forecasts().to_vec()))
+}
+
+fn summary_json(e: &Evaluation) -> serde_json::Value {
+    json!({
+        "min_ade": e.min_ade(),
+        "min_fde": e.min_fde(),
+        "miss_rate": e.miss_rate(),
+        "metrics": e.to_json(),
+    })
+}
+
+fn rel(out: &Path, p: &Path) -> String {
+    p.strip_prefix(out).unwrap_or(p).display().to_string()
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let started = Instant::now();
+    let out = args.out.clone();
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let world = synth::SynthConfig::default();
+
+    // 1. The synthetic world: disjoint scene ranges for the three splits.
+    let splits = [
+        Split {
+            name: "train",
+            dir: out.join("data/train"),
+            first: 0,
+            count: args.train_scenes,
+        },
+        Split {
+            name: "val",
+            dir: out.join("data/val"),
+            first: args.train_scenes as u64,
+            count: args.val_scenes,
+        },
+        Split {
+            name: "heldout",
+            dir: out.join("data/heldout"),
+            first: (args.train_scenes + args.val_scenes) as u64,
+            count: args.heldout_scenes,
+        },
+    ];
+    eprintln!(
+        "[1/5] synthetic world: {} train, {} validation, {} held-out scenes -> {}",
+        args.train_scenes,
+        args.val_scenes,
+        args.heldout_scenes,
+        out.join("data").display()
+    );
+    let mut written = Vec::new();
+    for s in &splits {
+        written.push(write_split(&world, args.seed, s)?);
+    }
+    let heldout = written.pop().unwrap_or_default();
+    let synth_s = started.elapsed().as_secs_f64();
+
+    // 2. Training, bounded in time.
+    let mut config =
+        train::TrainConfig::from_name_or_file(&args.config)?.with_overrides(&args.sets)?;
+    config.limits.max_minutes = Some(args.minutes);
+    let run_dir = out.join("run");
+    // Training reads the shards just written (the same path a user's data takes).
+    let shard = |split: &Split| vec![split.dir.join(format!("{}.tfrecord", split.name))];
+    let data = train::TrainData {
+        train: train::DataSource::Shards(shard(&splits[0])),
+        val: Some(train::DataSource::Shards(shard(&splits[1]))),
+    };
+    if run_dir.exists() {
+        std::fs::remove_dir_all(&run_dir)
+            .with_context(|| format!("removing the previous run {}", run_dir.display()))?;
+    }
+    eprintln!(
+        "[2/5] training {} ({}) for at most {:.1} min -> {}",
+        config.preset,
+        config.variant(),
+        args.minutes,
+        run_dir.display()
+    );
+    let summary =
+        train::run(&config, &data, &run_dir, &train::RunOptions::default()).context("training")?;
+
+    // 3. Held-out evaluation of the best checkpoint and of the baseline.
+    eprintln!(
+        "[3/5] evaluating on {} held-out scenes (WOMD metrics)",
+        heldout.len()
+    );
+    let loaded = train::load_run_model(&run_dir)?;
+    let train::LoadedModel::A { model, .. } = loaded else {
+        anyhow::bail!("the demo trains variant A; the configuration gave variant B");
+    };
+    let tokens = train::data::a_options(&config.data).tokens;
+    let predictor = ModelAPredictor::new(model, tokens, 64, model::cpu());
+    let (model_eval, forecasts) = evaluate_on(&predictor, &heldout)?;
+    let (cv_eval, _) = evaluate_on(&ConstantVelocity::default(), &heldout)?;
+    let ratio = model_eval.min_ade() / cv_eval.min_ade();
+
+    // 4. Pictures of held-out scenes with the model's predictions.
+    eprintln!(
+        "[4/5] rendering {} held-out scenes",
+        args.render.min(heldout.len())
+    );
+    let render_dir = out.join("render");
+    std::fs::create_dir_all(&render_dir)?;
+    let metrics_config = metrics::MotionMetricsConfig::challenge();
+    let mut pictures = Vec::new();
+    for (s, f) in heldout.iter().zip(&forecasts).take(args.render) {
+        let p = f.to_womd(&metrics_config)?;
+        let path = render_dir.join(format!("{}.png", s.id));
+        // Confidences are on the colour bar; per-mode labels clutter a scene with 8 targets.
+        let opts = render::SceneRender {
+            label_confidences: false,
+            ..Default::default()
+        };
+        render::write_scene(&path, s, Some(&p), &opts)
+            .with_context(|| format!("rendering {}", path.display()))?;
+        pictures.push(path);
+    }
+
+    // 5. The report.
+    let total_s = started.elapsed().as_secs_f64();
+    let report = json!({
+        "out_dir": out,
+        "wall_s": total_s,
+        "synthetic_world": {
+            "seed": args.seed,
+            "train_scenes": args.train_scenes,
+            "val_scenes": args.val_scenes,
+            "heldout_scenes": args.heldout_scenes,
+            "data_dir": out.join("data"),
+            "generate_s": synth_s,
+        },
+        "training": {
+            "run_dir": summary.run_dir,
+            "preset": config.preset,
+            "parameters": summary.num_params,
+            "steps": summary.steps,
+            "samples": summary.samples,
+            "wall_s": summary.wall_s,
+            "samples_per_s": summary.samples_per_s,
+            "stop": summary.stop,
+            "best": summary.best,
+            "curve_png": summary.curve_png,
+        },
+        "model": summary_json(&model_eval),
+        "model_fallbacks": predictor.fallbacks(),
+        "constant_velocity": summary_json(&cv_eval),
+        "ratio": ratio,
+        "ratio_target": 0.7,
+        "learned": ratio <= 0.7,
+        "renders": pictures,
+    });
+    let report_path = out.join("report.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("writing {}", report_path.display()))?;
+
+    let mut text = String::new();
+    text.push_str(&format!(
+        "\nredmotion demo: {:.1} min in all ({:.1} min training, {} steps, {:.0} samples/s, {} parameters)\n\n",
+        total_s / 60.0,
+        summary.wall_s / 60.0,
+        summary.steps,
+        summary.samples_per_s,
+        summary.num_params
+    ));
+    text.push_str(&format!(
+        "held-out split ({} scenes), WOMD metrics, mean over the breakdowns:\n",
+        heldout.len()
+    ));
+    text.push_str("                         minADE   minFDE   miss rate\n");
+    for (name, e) in [
+        ("RedMotion (demo-small)", &model_eval),
+        ("constant velocity", &cv_eval),
+    ] {
+        text.push_str(&format!(
+            "  {name:<22} {:>7.3}  {:>7.3}  {:>9.3}\n",
+            e.min_ade(),
+            e.min_fde(),
+            e.miss_rate()
+        ));
+    }
+    text.push_str(&format!(
+        "\nminADE ratio model / constant velocity: {ratio:.3} ({} the 0.7 target)\n\n",
+        if ratio <= 0.7 { "meets" } else { "MISSES" }
+    ));
+    text.push_str(&format!("  data        {}\n", rel(&out, &out.join("data"))));
+    text.push_str(&format!("  run         {}\n", rel(&out, &summary.run_dir)));
+    if let Some(c) = &summary.curve_png {
+        text.push_str(&format!("  curve       {}\n", rel(&out, c)));
+    }
+    for p in &pictures {
+        text.push_str(&format!("  picture     {}\n", rel(&out, p)));
+    }
+    text.push_str(&format!("  report      {}\n", report_path.display()));
+    text.push_str(&format!(
+        "\nnext: redmotion eval --checkpoint {} --data {} --baseline\n",
+        summary.run_dir.display(),
+        splits[2].dir.display()
+    ));
+    eprintln!("[5/5] done");
+    crate::output::print(&text)?;
+    Ok(())
+}

@@ -1,0 +1,123 @@
+//! `redmotion predict`: a challenge submission from a trained (or imported) network, in world
+//! coordinates: WOMD `.binproto`/`.tar.gz` for WOMD data, AV2 parquet for AV2 data. WOMD
+//! submissions are checked by the validator before the command succeeds.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use metrics::submission::womd_file::SubmissionHeader;
+use metrics::validate::ScenarioRequirements;
+use predict::submission::{SubmissionFormat, write_submission};
+
+use crate::predictors::{count_scenes, for_each_chunk, load_predictor};
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A training run folder, a checkpoint folder, or a reference weights file.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Model configuration for a bare weights file: `paper-a`, `tra-dec-b` or a model TOML.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Scenes: WOMD Scenario / tf.Example shards (files, directories, globs) or AV2 folders.
+    #[arg(long, required = true, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Output: `.binproto` / `.tar.gz` (WOMD) or `.parquet` (AV2).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Samples per forward.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+    /// Submission header: the e-mail of your WOMD challenge account (required by the server).
+    #[arg(long)]
+    pub account: Option<String>,
+    /// Submission header: unique method name.
+    #[arg(long, default_value = "redmotion")]
+    pub method: String,
+    /// Submission header: authors (repeatable).
+    #[arg(long)]
+    pub author: Vec<String>,
+    /// Submission header: affiliation (required by the server).
+    #[arg(long)]
+    pub affiliation: Option<String>,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    let format = SubmissionFormat::from_path(&args.out)?;
+    let config = metrics::MotionMetricsConfig::challenge();
+    let predictor = load_predictor(&args.checkpoint, args.model.as_deref(), args.batch_size)?;
+    let inputs = crate::datasets::resolve(&args.data)?;
+    let is_av2 = inputs
+        .iter()
+        .all(|i| i.kind == crate::datasets::InputKind::Av2);
+    match (format, is_av2) {
+        (SubmissionFormat::Av2Parquet, false) => bail!("AV2 parquet output needs AV2 data"),
+        (SubmissionFormat::WomdBinproto | SubmissionFormat::WomdTarGz, true) => {
+            bail!("WOMD submissions need WOMD data; use a .parquet output for AV2")
+        }
+        (_, false) if args.account.is_none() || args.affiliation.is_none() => {
+            bail!("a WOMD submission needs --account and --affiliation (the server requires them)")
+        }
+        _ => {}
+    }
+    let bar = crate::progress::bar(count_scenes(&inputs)?, "predicting");
+    // Scenes are needed again only as requirements (tiny); forecasts are kept for the file.
+    let mut forecasts = Vec::new();
+    let mut requirements = Vec::new();
+    let mut av2_scenes = Vec::new();
+    for_each_chunk(&inputs, 64, |scenes| {
+        let targets = predict::evaluate::benchmark_targets_of(scenes)?;
+        forecasts.extend(predictor.predict(scenes, &targets)?);
+        requirements.extend(scenes.iter().map(ScenarioRequirements::from_scenario));
+        if is_av2 {
+            av2_scenes.extend_from_slice(scenes);
+        }
+        bar.inc(scenes.len() as u64);
+        Ok(())
+    })?;
+    bar.finish_and_clear();
+    let header = SubmissionHeader {
+        account_name: args.account.clone().unwrap_or_default(),
+        unique_method_name: args.method.clone(),
+        authors: if args.author.is_empty() {
+            vec!["redmotion".into()]
+        } else {
+            args.author.clone()
+        },
+        affiliation: args.affiliation.clone().unwrap_or_default(),
+        description: format!("{} from {}", predictor.name(), args.checkpoint.display()),
+        ..Default::default()
+    };
+    write_submission(&args.out, &av2_scenes, &forecasts, &header, &config)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let mut text = format!(
+        "wrote {} ({} scenes, {} objects) to {}\n",
+        match format {
+            SubmissionFormat::Av2Parquet => "AV2 submission",
+            _ => "WOMD submission",
+        },
+        forecasts.len(),
+        forecasts.iter().map(|f| f.agents.len()).sum::<usize>(),
+        args.out.display()
+    );
+    if !is_av2 {
+        let loaded = metrics::submission::womd_file::read_submission(&args.out)?;
+        let report = metrics::validate::validate(
+            &config,
+            &requirements,
+            &loaded.submission,
+            &loaded.shards_with_other_header,
+        );
+        let errors: Vec<String> = report.errors().map(|p| format!("{p:?}")).collect();
+        if !errors.is_empty() {
+            bail!(
+                "the written submission fails validation ({} errors), first: {}",
+                errors.len(),
+                errors[0]
+            );
+        }
+        text.push_str("validator: no errors\n");
+    }
+    crate::output::print(&text)?;
+    Ok(())
+}

@@ -1,0 +1,97 @@
+//! Turning `--checkpoint` (a training run, a checkpoint folder, or reference weights) into a
+//! [`predict::Predictor`], and reading `--data` into scenes chunk by chunk.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use features::a::tokens::TokenOptions;
+use scene::Scenario;
+
+use crate::datasets::{Input, for_each_scenario};
+
+/// A network loaded from `path`. `preset` names the model configuration of a bare weights file
+/// (`paper-a`, `tra-dec-b`, or a model TOML path).
+pub fn load_predictor(
+    path: &Path,
+    preset: Option<&str>,
+    batch_size: usize,
+) -> Result<Box<dyn predict::Predictor>> {
+    let config = match preset {
+        Some(p) if Path::new(p).is_file() => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {p}"))?;
+            Some(model::ModelConfig::from_toml(&text)?)
+        }
+        Some(p) => Some(model::ModelConfig::preset(p)?),
+        None => None,
+    };
+    let loaded = train::load_model(path, config.as_ref())
+        .with_context(|| format!("loading the network from {}", path.display()))?;
+    // Token options as the run trained with them; the reference's for imported weights.
+    let tokens = run_token_options(path).unwrap_or_default();
+    match loaded {
+        train::LoadedModel::A { model, .. } => Ok(Box::new(predict::ModelAPredictor::new(
+            model,
+            tokens,
+            batch_size,
+            model::cpu(),
+        ))),
+        train::LoadedModel::B { .. } => bail!(
+            "predicting with variant B needs the variant-B feature pipeline, which does not \
+             produce scene-level inputs yet; use a variant-A checkpoint or `redmotion infer` \
+             on B input tensors"
+        ),
+    }
+}
+
+/// The variant-A token options of the run that `path` belongs to (a run folder or one of its
+/// checkpoint folders), if it is one.
+fn run_token_options(path: &Path) -> Option<TokenOptions> {
+    let run = if path.join("config.toml").is_file() {
+        path.to_path_buf()
+    } else {
+        path.parent()?.parent()?.to_path_buf()
+    };
+    let cfg = train::run::run_config(&run).ok()?;
+    Some(train::data::a_options(&cfg.data).tokens)
+}
+
+/// Calls `f` with chunks of at most `chunk` scenes of all `inputs`, streaming.
+pub fn for_each_chunk(
+    inputs: &[Input],
+    chunk: usize,
+    mut f: impl FnMut(&[Scenario]) -> Result<()>,
+) -> Result<()> {
+    let mut buf = Vec::with_capacity(chunk);
+    for input in inputs {
+        for_each_scenario(input, false, |s| {
+            buf.push(s);
+            if buf.len() == chunk {
+                f(&buf)?;
+                buf.clear();
+            }
+            Ok(())
+        })
+        .with_context(|| format!("reading {}", input.path.display()))?;
+    }
+    if !buf.is_empty() {
+        f(&buf)?;
+    }
+    Ok(())
+}
+
+/// Number of scenes in `inputs` (one quick pass; AV2 folders count one each).
+pub fn count_scenes(inputs: &[Input]) -> Result<u64> {
+    let mut n = 0u64;
+    for input in inputs {
+        match input.kind {
+            crate::datasets::InputKind::Av2 => n += 1,
+            _ => {
+                for r in scene::tfrecord::RecordReader::open(&input.path)? {
+                    r?;
+                    n += 1;
+                }
+            }
+        }
+    }
+    Ok(n)
+}

@@ -1,0 +1,152 @@
+//! The main job end to end at a tiny size: `redmotion demo`, then `eval` and `predict` on the
+//! run it leaves behind.
+
+use assert_cmd::Command;
+
+fn redmotion() -> Command {
+    Command::cargo_bin("redmotion").expect("binary built")
+}
+
+/// The same metrics up to float summation order: every mean metric within 1e-9 and the same
+/// counts.
+fn close(a: &serde_json::Value, b: &serde_json::Value) {
+    for key in [
+        "min_ade",
+        "min_fde",
+        "miss_rate",
+        "overlap_rate",
+        "map",
+        "soft_map",
+    ] {
+        let (x, y) = (
+            a["mean"][key].as_f64().unwrap(),
+            b["mean"][key].as_f64().unwrap(),
+        );
+        assert!((x - y).abs() < 1e-9, "{key}: {x} vs {y}");
+    }
+    assert_eq!(a["counts"], b["counts"]);
+}
+
+#[test]
+fn demo_then_eval_then_predict() {
+    let out = testdata::temp_dir("cli-demo");
+    let run = redmotion()
+        .args(["demo", "--out"])
+        .arg(&out)
+        .args([
+            "--minutes",
+            "0.05",
+            "--train-scenes",
+            "6",
+            "--val-scenes",
+            "2",
+            "--heldout-scenes",
+            "3",
+            "--render",
+            "1",
+            "--set",
+            "limits.max_steps=4",
+            "--set",
+            "validation.every_steps=2",
+            "--set",
+            "checkpoint.every_steps=2",
+        ])
+        .assert()
+        .success();
+    let text = String::from_utf8(run.get_output().stdout.clone()).unwrap();
+    assert!(
+        text.contains("minADE ratio model / constant velocity"),
+        "{text}"
+    );
+
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let model = report["model"]["min_ade"].as_f64().unwrap();
+    let cv = report["constant_velocity"]["min_ade"].as_f64().unwrap();
+    let ratio = report["ratio"].as_f64().unwrap();
+    assert!(model > 0.0 && cv > 0.0, "{report}");
+    assert!((ratio - model / cv).abs() < 1e-12);
+    assert_eq!(report["learned"].as_bool().unwrap(), ratio <= 0.7);
+    assert_eq!(report["synthetic_world"]["heldout_scenes"], 3);
+    assert!(report["training"]["steps"].as_u64().unwrap() >= 1);
+    let pictures = report["renders"].as_array().unwrap();
+    assert_eq!(pictures.len(), 1);
+    let png = std::fs::read(pictures[0].as_str().unwrap()).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    for split in ["train", "val", "heldout"] {
+        assert!(out.join(format!("data/{split}/{split}.tfrecord")).is_file());
+    }
+
+    // `eval` on the held-out split reproduces the demo's numbers.
+    let eval = redmotion()
+        .args(["eval", "--baseline", "--checkpoint"])
+        .arg(out.join("run"))
+        .arg("--data")
+        .arg(out.join("data/heldout"))
+        .arg("--json")
+        .arg(out.join("eval.json"))
+        .assert()
+        .success();
+    let table = String::from_utf8(eval.get_output().stdout.clone()).unwrap();
+    assert!(table.contains("constant-velocity baseline"), "{table}");
+    let ej: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(ej["scenes"], 3);
+    close(&ej["model"], &report["model"]["metrics"]);
+    close(
+        &ej["constant_velocity"],
+        &report["constant_velocity"]["metrics"],
+    );
+
+    // `predict` writes a submission that the validator and `evaluate` accept.
+    let sub = out.join("sub.binproto");
+    let pred = redmotion()
+        .args(["predict", "--checkpoint"])
+        .arg(out.join("run"))
+        .arg("--data")
+        .arg(out.join("data/heldout"))
+        .arg("--out")
+        .arg(&sub)
+        .args([
+            "--account",
+            "demo@example.invalid",
+            "--affiliation",
+            "redmotion tests",
+        ])
+        .assert()
+        .success();
+    let text = String::from_utf8(pred.get_output().stdout.clone()).unwrap();
+    assert!(text.contains("validator: no errors"), "{text}");
+    redmotion()
+        .args(["validate-submission", "--scenarios"])
+        .arg(out.join("data/heldout"))
+        .arg("--")
+        .arg(&sub)
+        .assert()
+        .success();
+    let ev = redmotion()
+        .args(["evaluate", "--json"])
+        .arg(out.join("sub.json"))
+        .arg("--scenarios")
+        .arg(out.join("data/heldout"))
+        .arg("--submission")
+        .arg(&sub)
+        .assert()
+        .success();
+    assert!(ev.get_output().status.success());
+    let sj: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sub.json")).unwrap()).unwrap();
+    // The file round trip keeps the metrics (up to summation order).
+    close(&sj, &report["model"]["metrics"]);
+
+    // Missing header fields are refused before any work.
+    redmotion()
+        .args(["predict", "--checkpoint"])
+        .arg(out.join("run"))
+        .arg("--data")
+        .arg(out.join("data/heldout"))
+        .arg("--out")
+        .arg(out.join("x.binproto"))
+        .assert()
+        .failure();
+}

@@ -1,0 +1,38 @@
+//! Predictors over scenes and what follows from their forecasts.
+//!
+//! - [`forecast`]: world-frame forecasts at 10 Hz ([`SceneForecast`]) and their conversion to
+//!   WOMD predictions (16 points at 2 Hz) and AV2 submission rows (60 points at 10 Hz).
+//! - [`targets`]: which agents a benchmark asks for (WOMD `tracks_to_predict`, AV2 focal track).
+//! - [`constant_velocity`]: the constant-velocity baseline.
+//! - [`model_a`]: a RedMotion variant-A network as a predictor (features -> forward -> world).
+//! - [`model_b`]: the variant-B (tra-dec) network as a predictor, with MPA rescoring.
+//! - [`evaluate`]: WOMD / AV2 metrics of a predictor on in-memory scenes.
+//! - [`submission`]: challenge files from forecasts.
+
+pub mod constant_velocity;
+pub mod error;
+pub mod evaluate;
+pub mod forecast;
+pub mod model_a;
+pub mod model_b;
+pub mod submission;
+pub mod targets;
+
+pub use constant_velocity::ConstantVelocity;
+pub use error::{PredictError, Result};
+pub use forecast::{AgentForecast, Mode, SceneForecast};
+pub use model_a::ModelAPredictor;
+pub use model_b::ModelBPredictor;
+pub use targets::Target;
+
+use scene::Scenario;
+
+/// Something that forecasts the future of the benchmark's target agents of each scene.
+pub trait Predictor {
+    /// A short name for reports (`constant-velocity`, `redmotion-a`).
+    fn name(&self) -> &str;
+
+    /// Forecasts for `targets[i]` of `scenes[i]`, one [`SceneForecast`] per scene in order,
+    /// each holding one [`AgentForecast`] per target in order.
+    fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>>;
+}

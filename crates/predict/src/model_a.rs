@@ -1,0 +1,225 @@
+//! A RedMotion variant-A network as a [`Predictor`]: scene -> variant-A features (the reference
+//! pipeline on [`Scenario`]s) -> batched forward -> modes mapped back to the world frame.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use burn::tensor::activation::softmax;
+use features::a::example::ExampleArrays;
+use features::a::sample::{AOptions, ASample, a_samples};
+use features::a::tokens::TokenOptions;
+use features::a::vectorize::TargetSelection;
+use model::{Device, ModelAInputs, RedMotionA};
+use scene::Scenario;
+
+use crate::Predictor;
+use crate::constant_velocity::ConstantVelocity;
+use crate::error::{PredictError, Result};
+use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
+use crate::targets::Target;
+
+/// Variant-A predictor.
+///
+/// Targets that the network cannot take — not valid at the current step (no frame can be
+/// built) or of type unset/other (no ego embedding) — are forecast by the constant-velocity
+/// baseline instead, and counted in [`ModelAPredictor::fallbacks`], so that a submission always
+/// covers every requested object.
+pub struct ModelAPredictor {
+    model: RedMotionA,
+    tokens: TokenOptions,
+    batch_size: usize,
+    device: Device,
+    fallback: ConstantVelocity,
+    fallbacks: AtomicUsize,
+}
+
+impl ModelAPredictor {
+    /// A predictor running `model` with the token options it was trained with (the stream
+    /// truncates to the nearest `max_len` tokens; so does the predictor), `batch_size` samples
+    /// per forward.
+    pub fn new(model: RedMotionA, tokens: TokenOptions, batch_size: usize, device: Device) -> Self {
+        let horizon = model.config().horizon;
+        Self {
+            model,
+            tokens: TokenOptions {
+                truncate_nearest: true,
+                ..tokens
+            },
+            batch_size: batch_size.max(1),
+            device,
+            fallback: ConstantVelocity {
+                horizon,
+                ..Default::default()
+            },
+            fallbacks: AtomicUsize::new(0),
+        }
+    }
+
+    /// The network.
+    pub fn model(&self) -> &RedMotionA {
+        &self.model
+    }
+
+    /// Targets forecast by the constant-velocity fallback so far.
+    pub fn fallbacks(&self) -> usize {
+        self.fallbacks.load(Ordering::Relaxed)
+    }
+
+    /// Whether the network can take this target (valid now, vehicle/pedestrian/cyclist).
+    fn usable(s: &Scenario, t: Target) -> bool {
+        use scene::ObjectType::{Cyclist, Pedestrian, Vehicle};
+        s.tracks.get(t.track_index).is_some_and(|tr| {
+            matches!(tr.object_type, Vehicle | Pedestrian | Cyclist)
+                && tr
+                    .states
+                    .get(s.current_time_index)
+                    .is_some_and(|st| st.valid)
+        })
+    }
+
+    /// Samples of the usable targets of one scene, in target order.
+    fn samples(&self, s: &Scenario, slots: Vec<usize>) -> Result<Vec<ASample>> {
+        if slots.is_empty() {
+            return Ok(Vec::new());
+        }
+        let wrap = |source| PredictError::Features {
+            scenario_id: s.id.clone(),
+            source,
+        };
+        let arrays = ExampleArrays::from_scenario(s).map_err(wrap)?;
+        let opts = AOptions {
+            targets: TargetSelection::Slots(slots),
+            tokens: self.tokens,
+            augment_seed: None,
+        };
+        a_samples(&arrays, &opts).map_err(wrap)
+    }
+
+    /// Network inputs of `samples` padded to a common length.
+    fn inputs(&self, samples: &[&ASample]) -> ModelAInputs {
+        let n = samples
+            .iter()
+            .map(|s| s.env.idx.len())
+            .max()
+            .unwrap_or(0)
+            .max(self.tokens.max_len);
+        let mut x = ModelAInputs {
+            batch: samples.len(),
+            n_tokens: n,
+            ..Default::default()
+        };
+        for s in samples {
+            let p = s.env.padded(n);
+            x.env_idx.extend(&p.idx);
+            x.env_pos.extend(p.pos.iter().flatten());
+            x.env_mask.extend(&p.mask);
+            x.ego_idx.extend(&s.ego.idx);
+            x.ego_pos.extend(s.ego.pos.iter().flatten());
+        }
+        x
+    }
+
+    /// Forward of one chunk of samples -> per sample its modes (world frame, sorted by
+    /// decreasing confidence).
+    fn forward(&self, samples: &[&ASample]) -> Result<Vec<Vec<Mode>>> {
+        let c = self.model.config();
+        let batch = self.inputs(samples).to_batch(c, &self.device)?;
+        let out = self.model.forward(&batch);
+        let [b, k, p, _] = out.traj.dims();
+        let conf = model::to_vec(softmax(out.conf_logits, 1));
+        let traj = model::to_vec(out.traj);
+        let r = if c.pred_3_points { 1 } else { c.subsampling };
+        (0..b)
+            .map(|row| {
+                let frame = samples[row].stage1.frame;
+                let origin = frame.to_world([0.0, 0.0]);
+                let mut modes: Vec<Mode> = (0..k)
+                    .map(|m| {
+                        let base = (row * k + m) * p * 2;
+                        let world: Vec<[f64; 2]> = (0..p)
+                            .map(|i| {
+                                frame.to_world([
+                                    traj[base + 2 * i] as f64,
+                                    traj[base + 2 * i + 1] as f64,
+                                ])
+                            })
+                            .collect();
+                        Mode {
+                            confidence: conf[row * k + m],
+                            xy: upsample(origin, &world, r, c.horizon),
+                        }
+                    })
+                    .collect();
+                if modes.iter().any(|m| {
+                    !m.confidence.is_finite() || m.xy.iter().flatten().any(|v| !v.is_finite())
+                }) {
+                    return Err(PredictError::Predictor {
+                        predictor: "redmotion-a".into(),
+                        what: format!(
+                            "non-finite output for scenario {} object {}",
+                            samples[row].stage1.scenario_id, samples[row].stage1.object_id
+                        ),
+                    });
+                }
+                modes.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+                Ok(modes)
+            })
+            .collect()
+    }
+}
+
+impl Predictor for ModelAPredictor {
+    fn name(&self) -> &str {
+        "redmotion-a"
+    }
+
+    fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>> {
+        use rayon::prelude::*;
+        // Features in parallel (pure CPU work per scene); forwards in chunks afterwards.
+        let per_scene: Vec<Vec<ASample>> = scenes
+            .par_iter()
+            .zip(targets.par_iter())
+            .map(|(s, ts)| {
+                let slots = ts
+                    .iter()
+                    .filter(|&&t| Self::usable(s, t))
+                    .map(|t| t.track_index)
+                    .collect();
+                self.samples(s, slots)
+            })
+            .collect::<Result<_>>()?;
+        let flat: Vec<&ASample> = per_scene.iter().flatten().collect();
+        let mut modes = Vec::with_capacity(flat.len());
+        for chunk in flat.chunks(self.batch_size) {
+            modes.extend(self.forward(chunk)?);
+        }
+        let mut modes = modes.into_iter();
+        scenes
+            .iter()
+            .zip(targets)
+            .map(|(s, ts)| {
+                let agents = ts
+                    .iter()
+                    .map(|&t| {
+                        if Self::usable(s, t) {
+                            let m = modes.next().ok_or_else(|| PredictError::Predictor {
+                                predictor: "redmotion-a".into(),
+                                what: "fewer outputs than samples".into(),
+                            })?;
+                            Ok(AgentForecast {
+                                target: t,
+                                modes: m,
+                            })
+                        } else {
+                            self.fallbacks.fetch_add(1, Ordering::Relaxed);
+                            self.fallback.forecast(s, t)
+                        }
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(SceneForecast {
+                    scenario_id: s.id.clone(),
+                    agents,
+                })
+            })
+            .collect()
+    }
+}

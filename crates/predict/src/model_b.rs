@@ -1,0 +1,218 @@
+//! A RedMotion variant-B (tra-dec) network as a [`Predictor`]: scene -> variant-B packing and
+//! eval-mode preprocessing (8 targets, `tracks_to_predict` first) -> batched forward -> MPA
+//! rescoring -> modes mapped back to the world frame.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use burn::tensor::activation::softmax;
+use features::b::pack::{PackOptions, pack_scenario};
+use features::b::preprocess::{
+    BInputs, N_MAP, N_OTHER, N_TARGET, N_TL, PreprocessOptions, preprocess,
+};
+use model::mpa::{MPA_THRESHOLDS, mpa_rescore};
+use model::{Device, ModelBInputs, RedMotionB};
+use scene::Scenario;
+
+use crate::Predictor;
+use crate::constant_velocity::ConstantVelocity;
+use crate::error::{PredictError, Result};
+use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
+use crate::targets::Target;
+
+/// Variant-B predictor. The reference picks 8 targets per scene (tracks to predict first); a
+/// requested target that is not among them, or that the network marks invalid, is forecast by
+/// the constant-velocity baseline and counted in [`ModelBPredictor::fallbacks`].
+pub struct ModelBPredictor {
+    model: RedMotionB,
+    scenes_per_batch: usize,
+    device: Device,
+    rescore: bool,
+    fallback: ConstantVelocity,
+    fallbacks: AtomicUsize,
+}
+
+impl ModelBPredictor {
+    /// A predictor running `model` on `scenes_per_batch` scenes per forward; `rescore`
+    /// applies MPA confidence rescoring (the reference's submission post-processing).
+    pub fn new(model: RedMotionB, scenes_per_batch: usize, rescore: bool, device: Device) -> Self {
+        let horizon = model.config().horizon;
+        Self {
+            model,
+            scenes_per_batch: scenes_per_batch.max(1),
+            device,
+            rescore,
+            fallback: ConstantVelocity {
+                horizon,
+                ..Default::default()
+            },
+            fallbacks: AtomicUsize::new(0),
+        }
+    }
+
+    /// Targets forecast by the constant-velocity fallback so far.
+    pub fn fallbacks(&self) -> usize {
+        self.fallbacks.load(Ordering::Relaxed)
+    }
+
+    fn scene_inputs(s: &Scenario) -> Result<BInputs> {
+        let wrap = |source| PredictError::Features {
+            scenario_id: s.id.clone(),
+            source,
+        };
+        let packed = pack_scenario(s, &PackOptions::default()).map_err(wrap)?;
+        Ok(preprocess(&packed, &PreprocessOptions::default()))
+    }
+
+    /// The network inputs of several scenes (S = `items.len()`).
+    fn inputs(items: &[&BInputs]) -> ModelBInputs {
+        macro_rules! cat {
+            ($f:ident) => {
+                items.iter().flat_map(|i| i.$f.iter().copied()).collect()
+            };
+        }
+        ModelBInputs {
+            scenes: items.len(),
+            n_target: N_TARGET,
+            n_other: N_OTHER,
+            n_map: N_MAP,
+            n_tl: N_TL,
+            target_valid: cat!(target_valid),
+            target_type: cat!(target_type),
+            target_attr: cat!(target_attr),
+            other_valid: cat!(other_valid),
+            other_attr: cat!(other_attr),
+            tl_valid: cat!(tl_valid),
+            tl_attr: cat!(tl_attr),
+            map_valid: cat!(map_valid),
+            map_attr: cat!(map_attr),
+        }
+    }
+
+    /// Forward of a chunk of scenes -> per scene, per target slot its modes (None: invalid).
+    fn forward(&self, items: &[&BInputs]) -> Result<Vec<Vec<Option<Vec<Mode>>>>> {
+        let c = self.model.config();
+        let batch = Self::inputs(items).to_batch(c, &self.device)?;
+        let out = self.model.forward(&batch);
+        let [_, s, nt, k, h, _] = out.pred.dims();
+        let conf = model::to_vec(softmax(out.conf_logits, 3));
+        let pred = model::to_vec(out.pred);
+        let a = s * nt;
+        // Means (mu_x, mu_y) in the target frame: [A, K, H, 2].
+        let mut mu = Vec::with_capacity(a * k * h * 2);
+        for i in 0..a * k * h {
+            mu.push(pred[i * 5]);
+            mu.push(pred[i * 5 + 1]);
+        }
+        let types: Vec<bool> = items
+            .iter()
+            .flat_map(|i| i.ref_type.iter().copied())
+            .collect();
+        let scores = if self.rescore {
+            mpa_rescore(&conf, &mu, &types, &out.valid, k, h, MPA_THRESHOLDS)?
+        } else {
+            conf
+        };
+        let r = if h == c.horizon {
+            1
+        } else {
+            c.subsampling.max(1)
+        };
+        Ok(items
+            .iter()
+            .enumerate()
+            .map(|(si, item)| {
+                (0..nt)
+                    .map(|t| {
+                        let row = si * nt + t;
+                        if !out.valid[row] {
+                            return None;
+                        }
+                        let origin = item.to_world(t, [0.0, 0.0]);
+                        let mut modes: Vec<Mode> = (0..k)
+                            .map(|m| {
+                                let base = (row * k + m) * h * 2;
+                                let world: Vec<[f64; 2]> = (0..h)
+                                    .map(|st| {
+                                        item.to_world(
+                                            t,
+                                            [
+                                                mu[base + 2 * st] as f64,
+                                                mu[base + 2 * st + 1] as f64,
+                                            ],
+                                        )
+                                    })
+                                    .collect();
+                                Mode {
+                                    confidence: scores[row * k + m],
+                                    xy: upsample(origin, &world, r, c.horizon),
+                                }
+                            })
+                            .collect();
+                        modes.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+                        Some(modes)
+                    })
+                    .collect()
+            })
+            .collect())
+    }
+}
+
+impl Predictor for ModelBPredictor {
+    fn name(&self) -> &str {
+        "redmotion-b"
+    }
+
+    fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>> {
+        use rayon::prelude::*;
+        let inputs: Vec<BInputs> = scenes
+            .par_iter()
+            .map(Self::scene_inputs)
+            .collect::<Result<_>>()?;
+        let refs: Vec<&BInputs> = inputs.iter().collect();
+        let mut per_scene = Vec::with_capacity(scenes.len());
+        for chunk in refs.chunks(self.scenes_per_batch) {
+            per_scene.extend(self.forward(chunk)?);
+        }
+        scenes
+            .iter()
+            .zip(targets)
+            .zip(inputs.iter().zip(per_scene))
+            .map(|((s, ts), (item, slots))| {
+                let agents = ts
+                    .iter()
+                    .map(|&t| {
+                        let slot = item
+                            .target_object_id
+                            .iter()
+                            .position(|&id| id == t.object_id as i64);
+                        match slot.and_then(|i| slots[i].clone()) {
+                            Some(modes)
+                                if modes.iter().all(|m| {
+                                    m.confidence.is_finite()
+                                        && m.xy.iter().flatten().all(|v| v.is_finite())
+                                }) =>
+                            {
+                                Ok(AgentForecast { target: t, modes })
+                            }
+                            Some(_) => Err(PredictError::Predictor {
+                                predictor: "redmotion-b".into(),
+                                what: format!(
+                                    "non-finite output for scenario {} object {}",
+                                    s.id, t.object_id
+                                ),
+                            }),
+                            None => {
+                                self.fallbacks.fetch_add(1, Ordering::Relaxed);
+                                self.fallback.forecast(s, t)
+                            }
+                        }
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(SceneForecast {
+                    scenario_id: s.id.clone(),
+                    agents,
+                })
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,279 @@
+//! Predictors on synthetic scenes: world-frame geometry, coverage of the benchmark targets,
+//! metrics and submissions that the validator accepts.
+
+use metrics::MotionMetricsConfig;
+use metrics::submission::womd_file::{SubmissionHeader, read_submission};
+use metrics::validate::{ScenarioRequirements, validate};
+use model::{ModelAConfig, RedMotionA};
+use predict::evaluate::{Evaluation, benchmark_targets_of, evaluate};
+use predict::submission::write_submission;
+use predict::{ConstantVelocity, ModelAPredictor, Predictor};
+use scene::Scenario;
+
+fn scenes(n: u64) -> Vec<Scenario> {
+    let cfg = synth::SynthConfig::default();
+    (0..n)
+        .map(|i| synth::generate_scenario(&cfg, 7, i).expect("synthetic scene"))
+        .collect()
+}
+
+fn small_model(horizon: usize, subsampling: usize) -> RedMotionA {
+    let mut c = ModelAConfig::small_a();
+    c.horizon = horizon;
+    c.subsampling = subsampling;
+    c.projector = model::Projector::None;
+    RedMotionA::new(&c, &model::cpu()).expect("model")
+}
+
+fn header() -> SubmissionHeader {
+    SubmissionHeader {
+        account_name: "test@example.invalid".into(),
+        unique_method_name: "test".into(),
+        authors: vec!["redmotion tests".into()],
+        affiliation: "redmotion".into(),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn constant_velocity_extrapolates_the_current_velocity() {
+    let s = &scenes(1)[0];
+    let targets = benchmark_targets_of(std::slice::from_ref(s)).unwrap();
+    assert!(!targets[0].is_empty(), "synthetic scenes have targets");
+    let f = ConstantVelocity::default()
+        .predict(std::slice::from_ref(s), &targets)
+        .unwrap();
+    assert_eq!(f[0].agents.len(), targets[0].len());
+    for a in &f[0].agents {
+        let st = &s.tracks[a.target.track_index].states[s.current_time_index];
+        assert!(st.valid);
+        assert_eq!(a.modes.len(), 1);
+        let xy = &a.modes[0].xy;
+        assert_eq!(xy.len(), 80);
+        // 8 s at the current velocity.
+        let want = [
+            st.center_x + 8.0 * st.velocity_x,
+            st.center_y + 8.0 * st.velocity_y,
+        ];
+        assert!((xy[79][0] - want[0]).abs() < 1e-6 && (xy[79][1] - want[1]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn constant_velocity_is_exact_on_a_straight_constant_speed_track() {
+    let mut s = scenes(1).remove(0);
+    // One target moving straight at constant velocity: CV's error is float32 rounding only.
+    s.tracks_to_predict.truncate(1);
+    let t = s.tracks_to_predict[0].track_index;
+    for (i, st) in s.tracks[t].states.iter_mut().enumerate() {
+        st.center_x = 100.0 + 0.8 * i as f64;
+        st.center_y = -20.0 + 0.3 * i as f64;
+        st.velocity_x = 8.0;
+        st.velocity_y = 3.0;
+        st.valid = true;
+    }
+    let cfg = MotionMetricsConfig::challenge();
+    let (eval, _) = evaluate(
+        &ConstantVelocity::default(),
+        &[s.clone()],
+        &cfg,
+        &mut |_| {},
+    )
+    .unwrap();
+    let Evaluation::Womd(r) = eval else {
+        panic!("WOMD scene")
+    };
+    assert_eq!(r.counts.predicted_objects, 1);
+    let evaluated: Vec<_> = r.breakdowns.iter().filter_map(|b| b.metrics).collect();
+    assert_eq!(
+        evaluated.len(),
+        3,
+        "one object type x 3 horizons:\n{}",
+        r.to_table()
+    );
+    for m in evaluated {
+        assert!(
+            m.min_ade < 1e-4 && m.min_fde < 1e-4 && m.miss_rate == 0.0,
+            "{m:?}"
+        );
+    }
+}
+
+#[test]
+fn model_a_forecasts_every_target_in_the_world_frame() {
+    let scenes = scenes(2);
+    let targets = benchmark_targets_of(&scenes).unwrap();
+    let p = ModelAPredictor::new(
+        small_model(80, 5),
+        features::a::tokens::TokenOptions {
+            max_len: 256,
+            ..Default::default()
+        },
+        8,
+        model::cpu(),
+    );
+    let f = p.predict(&scenes, &targets).unwrap();
+    assert_eq!(f.len(), 2);
+    for (s, (fs, ts)) in scenes.iter().zip(f.iter().zip(&targets)) {
+        assert_eq!(fs.scenario_id, s.id);
+        assert_eq!(fs.agents.len(), ts.len());
+        for a in &fs.agents {
+            let track = &s.tracks[a.target.track_index];
+            let usable = track.states[s.current_time_index].valid
+                && matches!(
+                    track.object_type,
+                    scene::ObjectType::Vehicle
+                        | scene::ObjectType::Pedestrian
+                        | scene::ObjectType::Cyclist
+                );
+            // K = 3 modes from the network; one constant-velocity mode for a fallback.
+            assert_eq!(a.modes.len(), if usable { 3 } else { 1 });
+            let sum: f32 = a.modes.iter().map(|m| m.confidence).sum();
+            assert!(
+                (sum - 1.0).abs() < 1e-4 || a.modes.len() == 1,
+                "softmax sums to 1"
+            );
+            assert!(
+                a.modes
+                    .windows(2)
+                    .all(|w| w[0].confidence >= w[1].confidence)
+            );
+            // An untrained network predicts near the agent: its first step is within a
+            // few tens of metres of the current position (world frame, not agent frame).
+            let st = &s.tracks[a.target.track_index].states[s.current_time_index];
+            let d = (a.modes[0].xy[0][0] - st.center_x).hypot(a.modes[0].xy[0][1] - st.center_y);
+            assert!(d < 50.0, "first step {d} m from the agent");
+            assert!(a.modes.iter().all(|m| m.xy.len() == 80));
+        }
+    }
+}
+
+#[test]
+fn submissions_of_both_predictors_pass_the_validator() {
+    let scenes = scenes(3);
+    let cfg = MotionMetricsConfig::challenge();
+    let dir = testdata::temp_dir("predict-submission");
+    let model = ModelAPredictor::new(
+        small_model(80, 10),
+        features::a::tokens::TokenOptions {
+            max_len: 128,
+            ..Default::default()
+        },
+        16,
+        model::cpu(),
+    );
+    let predictors: [&dyn Predictor; 2] = [&ConstantVelocity::default(), &model];
+    let requirements: Vec<ScenarioRequirements> = scenes
+        .iter()
+        .map(ScenarioRequirements::from_scenario)
+        .collect();
+    for p in predictors {
+        let (eval, forecasts) = evaluate(p, &scenes, &cfg, &mut |_| {}).unwrap();
+        assert!(
+            eval.min_ade().is_finite() && eval.min_ade() > 0.0,
+            "{}",
+            p.name()
+        );
+        for name in ["sub.binproto", "sub.tar.gz"] {
+            let path = dir.join(format!("{}-{name}", p.name()));
+            write_submission(&path, &scenes, &forecasts, &header(), &cfg).unwrap();
+            let loaded = read_submission(&path).unwrap();
+            let report = validate(
+                &cfg,
+                &requirements,
+                &loaded.submission,
+                &loaded.shards_with_other_header,
+            );
+            assert_eq!(
+                report.errors().count(),
+                0,
+                "{} {name}: {report:?}",
+                p.name()
+            );
+            // The file evaluates to the same numbers as the in-memory forecasts.
+            let from_file = metrics::evaluate::evaluate_predictions(
+                &cfg,
+                &scenes,
+                &metrics::submission::womd_file::predictions_from_submission(&loaded.submission)
+                    .unwrap(),
+            )
+            .unwrap();
+            assert!((from_file.mean.min_ade - eval.min_ade()).abs() < 1e-9);
+        }
+    }
+}
+
+#[test]
+fn av2_scenes_evaluate_with_the_av2_metrics_and_write_parquet() {
+    let cfg = synth::SynthConfig::default();
+    let dir = testdata::temp_dir("predict-av2");
+    synth::write_dataset(&cfg, &dir, 2, 3, synth::OutputFormat::Av2, 1, |_| {}).unwrap();
+    let scenes: Vec<Scenario> = av2_dirs(&dir)
+        .iter()
+        .map(|d| av2::read_scenario_dir(d).unwrap())
+        .collect();
+    assert_eq!(scenes.len(), 2);
+    check_av2(&scenes, &dir);
+}
+
+fn av2_dirs(root: &std::path::Path) -> Vec<std::path::PathBuf> {
+    av2::find_scenario_dirs(&[root.to_path_buf()]).unwrap()
+}
+
+fn check_av2(scenes: &[Scenario], dir: &std::path::Path) {
+    let cfg = MotionMetricsConfig::challenge();
+    let (eval, forecasts) =
+        evaluate(&ConstantVelocity::default(), scenes, &cfg, &mut |_| {}).unwrap();
+    let Evaluation::Av2(r) = &eval else {
+        panic!("AV2 scenes give AV2 metrics")
+    };
+    assert_eq!(r.per_scenario.len(), scenes.len());
+    assert!(eval.min_ade().is_finite());
+    let path = dir.join("av2.parquet");
+    write_submission(&path, scenes, &forecasts, &header(), &cfg).unwrap();
+    let rows = metrics::submission::av2_parquet::read_av2_submission(&path).unwrap();
+    assert_eq!(rows.len(), scenes.len());
+    assert!(rows.iter().all(|r| r.predicted_trajectory_x.len() == 60));
+}
+
+#[test]
+fn model_b_forecasts_every_target_and_its_submission_validates() {
+    let scenes = scenes(2);
+    let cfg = MotionMetricsConfig::challenge();
+    let mut c = model::ModelBConfig::small_b();
+    c.horizon = 80;
+    let net = model::RedMotionB::new(&c, &model::cpu()).expect("model B");
+    let p = predict::ModelBPredictor::new(net, 2, true, model::cpu());
+    let targets = benchmark_targets_of(&scenes).unwrap();
+    let f = p.predict(&scenes, &targets).unwrap();
+    for ((s, fs), ts) in scenes.iter().zip(&f).zip(&targets) {
+        assert_eq!(fs.agents.len(), ts.len());
+        for a in &fs.agents {
+            assert!(a.modes.iter().all(|m| m.xy.len() == 80));
+            // MPA rescoring keeps a distribution over the modes.
+            let sum: f32 = a.modes.iter().map(|m| m.confidence).sum();
+            assert!((sum - 1.0).abs() < 1e-3, "{sum}");
+            // World frame: the first step lies near the agent's current position.
+            let st = &s.tracks[a.target.track_index].states[s.current_time_index];
+            let d = (a.modes[0].xy[0][0] - st.center_x).hypot(a.modes[0].xy[0][1] - st.center_y);
+            assert!(d < 50.0, "first step {d} m from the agent");
+        }
+    }
+    // WOMD synthetic scenes have at most 8 tracks to predict, all valid now: no fallback.
+    assert_eq!(p.fallbacks(), 0);
+    let dir = testdata::temp_dir("predict-b");
+    let path = dir.join("b.binproto");
+    write_submission(&path, &scenes, &f, &header(), &cfg).unwrap();
+    let loaded = read_submission(&path).unwrap();
+    let requirements: Vec<ScenarioRequirements> = scenes
+        .iter()
+        .map(ScenarioRequirements::from_scenario)
+        .collect();
+    let report = validate(
+        &cfg,
+        &requirements,
+        &loaded.submission,
+        &loaded.shards_with_other_header,
+    );
+    assert_eq!(report.errors().count(), 0, "{report:?}");
+}

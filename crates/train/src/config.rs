@@ -1,0 +1,530 @@
+//! [`TrainConfig`]: everything a run needs besides its data, as TOML, with the presets
+//! `paper-a`, `tra-dec-b`, `demo-small` and `key=value` overrides. A run saves its final
+//! configuration as `RUN/config.toml`, so the folder alone reproduces it.
+
+use model::{ModelAConfig, ModelBConfig, ModelConfig};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, TrainError};
+
+/// AdamW settings (PyTorch defaults except where the reference sets them).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizerConfig {
+    /// Base learning rate.
+    pub lr: f64,
+    /// Decoupled weight decay (PyTorch AdamW default 0.01).
+    pub weight_decay: f32,
+    /// β₁.
+    pub beta1: f32,
+    /// β₂.
+    pub beta2: f32,
+    /// ε.
+    pub epsilon: f32,
+    /// Clip the global gradient norm (over all parameters, like `clip_grad_norm_`) to this.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grad_clip_norm: Option<f32>,
+}
+
+/// Learning-rate schedule shape.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ScheduleKind {
+    /// Constant `lr`.
+    Constant,
+    /// Cosine annealing from `lr` to `lr · eta_min_factor` over `t_max` intervals, then flat.
+    Cosine,
+    /// `lr · gamma^(⌊i / step_size⌋)`.
+    Step,
+}
+
+/// When the schedule advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Interval {
+    /// Once per epoch (the reference).
+    Epoch,
+    /// Once per optimiser step.
+    Step,
+}
+
+/// Learning-rate schedule with an optional linear warm-up.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduleConfig {
+    /// Shape.
+    pub kind: ScheduleKind,
+    /// Unit of `t_max` and `step_size`.
+    pub interval: Interval,
+    /// Cosine: intervals to reach the minimum.
+    pub t_max: u64,
+    /// Cosine: minimum = lr · eta_min_factor.
+    pub eta_min_factor: f64,
+    /// Step: intervals between decays.
+    pub step_size: u64,
+    /// Step: decay factor.
+    pub gamma: f64,
+    /// Linear warm-up over this many optimiser steps (from lr/warmup_steps), 0 = none.
+    pub warmup_steps: u64,
+}
+
+/// Which agents of a scene become training samples (variant A).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Targets {
+    /// The scene's tracks to predict (the reference rule).
+    TracksToPredict,
+    /// Every vehicle, pedestrian or cyclist valid at the current step (more samples per scene).
+    AllValidNow,
+}
+
+/// Batching and the sample pipeline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Samples per batch (A: agents; B: scenes).
+    pub batch_size: usize,
+    /// Shuffle-buffer size of the file stream (0 = input order).
+    pub shuffle_buffer: usize,
+    /// Decode threads (0 = rayon default).
+    pub threads: usize,
+    /// A: padded token sequence length (1200 in the reference; the nearest are kept).
+    pub max_tokens: usize,
+    /// A: keep every n-th lane point (3 in the reference).
+    pub lane_sampling_rate: usize,
+    /// Which agents become training samples.
+    pub targets: Targets,
+    /// Keep the training set in memory after the first epoch (small datasets, many epochs).
+    pub cache_in_memory: bool,
+    /// Drop a final incomplete batch.
+    pub drop_last: bool,
+}
+
+/// When to stop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Epochs (passes over the training data).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub epochs: Option<u64>,
+    /// Optimiser steps in total.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_steps: Option<u64>,
+    /// Wall-clock budget of one invocation in minutes: stop after the current step, then
+    /// validate and save.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_minutes: Option<f64>,
+}
+
+/// Metric that selects the best checkpoint (lower is better for all of them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SelectMetric {
+    /// Validation loss (the variant's training loss on the validation batches).
+    ValLoss,
+    /// minADE over the predicted points (agent frame).
+    MinAde,
+    /// minFDE at the last predicted point (agent frame).
+    MinFde,
+}
+
+impl SelectMetric {
+    /// The key under which the metric appears in `metrics.jsonl`.
+    pub fn key(self) -> &'static str {
+        match self {
+            SelectMetric::ValLoss => "val_loss",
+            SelectMetric::MinAde => "min_ade",
+            SelectMetric::MinFde => "min_fde",
+        }
+    }
+}
+
+/// Validation and checkpoint cadence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ValidationConfig {
+    /// Validate every n optimiser steps (0 = only at epoch ends / the end).
+    pub every_steps: u64,
+    /// Validate at the end of every n-th epoch (0 = never at epoch ends).
+    pub every_epochs: u64,
+    /// Use at most this many validation batches (0 = all).
+    pub max_batches: usize,
+    /// Best-checkpoint metric.
+    pub metric: SelectMetric,
+}
+
+/// Checkpoint and log cadence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointConfig {
+    /// Write `checkpoints/last` every n optimiser steps (and at every epoch end and the end).
+    pub every_steps: u64,
+    /// Append a `train` line to `metrics.jsonl` every n steps.
+    pub log_every_steps: u64,
+}
+
+/// A whole training configuration (`RUN/config.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Preset it started from (informational).
+    pub preset: String,
+    /// Seeds model initialisation, dropout and data order.
+    pub seed: u64,
+    /// The network (`variant = "a" | "b"` plus its fields).
+    pub model: ModelConfig,
+    /// AdamW.
+    pub optimizer: OptimizerConfig,
+    /// Learning-rate schedule.
+    pub schedule: ScheduleConfig,
+    /// Data pipeline.
+    pub data: DataConfig,
+    /// Stopping.
+    pub limits: LimitsConfig,
+    /// Validation.
+    pub validation: ValidationConfig,
+    /// Checkpoints and logging.
+    pub checkpoint: CheckpointConfig,
+}
+
+/// Names accepted by [`TrainConfig::preset`].
+pub const PRESETS: [&str; 3] = ["paper-a", "tra-dec-b", "demo-small"];
+
+impl TrainConfig {
+    /// Variant A as in the paper: full model (K = 6, H = 80), AdamW lr 1e-4, weight decay
+    /// 0.01, cosine per epoch over 190 epochs to lr·1e-2, batch 32, 4.5 h budget, no clipping.
+    pub fn paper_a() -> Self {
+        Self {
+            preset: "paper-a".into(),
+            seed: 0,
+            model: ModelConfig::A(ModelAConfig::paper_a()),
+            optimizer: OptimizerConfig {
+                lr: 1e-4,
+                weight_decay: 0.01,
+                beta1: 0.9,
+                beta2: 0.999,
+                epsilon: 1e-8,
+                grad_clip_norm: None,
+            },
+            schedule: ScheduleConfig {
+                kind: ScheduleKind::Cosine,
+                interval: Interval::Epoch,
+                t_max: 190,
+                eta_min_factor: 1e-2,
+                step_size: 20,
+                gamma: 0.5,
+                warmup_steps: 0,
+            },
+            data: DataConfig {
+                batch_size: 32,
+                shuffle_buffer: 2048,
+                threads: 0,
+                max_tokens: 1200,
+                lane_sampling_rate: 3,
+                targets: Targets::TracksToPredict,
+                cache_in_memory: false,
+                drop_last: true,
+            },
+            limits: LimitsConfig {
+                epochs: Some(190),
+                max_steps: None,
+                max_minutes: Some(270.0),
+            },
+            validation: ValidationConfig {
+                every_steps: 0,
+                every_epochs: 1,
+                max_batches: 0,
+                metric: SelectMetric::MinAde,
+            },
+            checkpoint: CheckpointConfig {
+                every_steps: 500,
+                log_every_steps: 10,
+            },
+        }
+    }
+
+    /// Variant B (tra-dec): AdamW lr 2e-4, StepLR ×0.5 every 20 epochs, clipping by norm 0.5,
+    /// seed 2023, batch 28 scenes.
+    pub fn tra_dec_b() -> Self {
+        let mut c = Self::paper_a();
+        c.preset = "tra-dec-b".into();
+        c.seed = 2023;
+        c.model = ModelConfig::B(ModelBConfig::tra_dec_b());
+        c.optimizer.lr = 2e-4;
+        c.optimizer.grad_clip_norm = Some(0.5);
+        c.schedule.kind = ScheduleKind::Step;
+        c.schedule.step_size = 20;
+        c.schedule.gamma = 0.5;
+        c.data.batch_size = 28;
+        c.limits = LimitsConfig {
+            epochs: Some(1000),
+            max_steps: None,
+            max_minutes: None,
+        };
+        c
+    }
+
+    /// A small variant-A model for the `redmotion demo` on a synthetic world: trains on 2
+    /// CPU cores in minutes (width 64, short token sequences, 2 Hz prediction points, the
+    /// training set cached in memory, warm-up then cosine per step).
+    pub fn demo_small() -> Self {
+        let mut m = ModelAConfig::paper_a();
+        m.dim = 64;
+        m.window = 16;
+        m.env_layers = 2;
+        m.env_ffn = 256;
+        m.decoder_layers = 1;
+        m.decoder_heads = 4;
+        m.decoder_ffn = 256;
+        m.red_tokens = 16;
+        m.red_pos_dim = 8;
+        m.traj_layers = 1;
+        m.traj_heads = 4;
+        m.traj_ffn = 256;
+        m.fusion_layers = 1;
+        m.fusion_heads = 4;
+        m.fusion_ffn = 256;
+        m.cross_depth = 1;
+        m.cross_heads = 4;
+        m.proposals = 6;
+        m.horizon = 80;
+        m.subsampling = 5;
+        m.projector = model::Projector::None;
+        Self {
+            preset: "demo-small".into(),
+            seed: 7,
+            model: ModelConfig::A(m),
+            optimizer: OptimizerConfig {
+                lr: 1e-3,
+                weight_decay: 0.01,
+                beta1: 0.9,
+                beta2: 0.999,
+                epsilon: 1e-8,
+                grad_clip_norm: Some(5.0),
+            },
+            schedule: ScheduleConfig {
+                kind: ScheduleKind::Cosine,
+                interval: Interval::Step,
+                t_max: 3000,
+                eta_min_factor: 1e-2,
+                step_size: 20,
+                gamma: 0.5,
+                warmup_steps: 50,
+            },
+            data: DataConfig {
+                batch_size: 16,
+                shuffle_buffer: 512,
+                threads: 0,
+                max_tokens: 256,
+                lane_sampling_rate: 3,
+                targets: Targets::AllValidNow,
+                cache_in_memory: true,
+                drop_last: true,
+            },
+            limits: LimitsConfig {
+                epochs: None,
+                max_steps: Some(3000),
+                max_minutes: Some(8.0),
+            },
+            validation: ValidationConfig {
+                every_steps: 250,
+                every_epochs: 0,
+                max_batches: 0,
+                metric: SelectMetric::MinAde,
+            },
+            checkpoint: CheckpointConfig {
+                every_steps: 250,
+                log_every_steps: 10,
+            },
+        }
+    }
+
+    /// A named preset (see [`PRESETS`]).
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper-a" => Ok(Self::paper_a()),
+            "tra-dec-b" => Ok(Self::tra_dec_b()),
+            "demo-small" => Ok(Self::demo_small()),
+            other => Err(TrainError::Config(format!(
+                "unknown preset `{other}` (expected one of {})",
+                PRESETS.join(", ")
+            ))),
+        }
+    }
+
+    /// A preset name, or the path of a TOML file.
+    pub fn from_name_or_file(spec: &str) -> Result<Self> {
+        if PRESETS.contains(&spec) {
+            return Self::preset(spec);
+        }
+        let path = std::path::Path::new(spec);
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        Self::from_toml(&text).map_err(|e| TrainError::Config(format!("{spec}: {e}")))
+    }
+
+    /// Parse and validate TOML.
+    pub fn from_toml(text: &str) -> Result<Self> {
+        let c: Self = toml::from_str(text).map_err(|e| TrainError::Config(e.to_string()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Serialise to TOML.
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string(self).map_err(|e| TrainError::Config(e.to_string()))
+    }
+
+    /// Apply `key=value` overrides, keys dotted paths into the TOML document
+    /// (`optimizer.lr=3e-4`, `model.dim=64`, `limits.max_minutes=5`). The value is parsed as a
+    /// TOML value (number, boolean, string, array), or taken as a string when that fails.
+    pub fn with_overrides<S: AsRef<str>>(&self, sets: &[S]) -> Result<Self> {
+        if sets.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut doc: toml::Table = toml::Table::try_from(self)
+            .map_err(|e| TrainError::Config(format!("cannot represent the config: {e}")))?;
+        for set in sets {
+            let set = set.as_ref();
+            let (key, raw) = set.split_once('=').ok_or_else(|| {
+                TrainError::Config(format!("override `{set}` is not of the form key=value"))
+            })?;
+            let value = parse_value(raw.trim());
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            let mut table = &mut doc;
+            for (i, part) in parts.iter().enumerate() {
+                if i + 1 == parts.len() {
+                    table.insert((*part).to_string(), value.clone());
+                } else {
+                    let next = table
+                        .entry((*part).to_string())
+                        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                    table = next.as_table_mut().ok_or_else(|| {
+                        TrainError::Config(format!(
+                            "override `{set}`: `{}` is not a table",
+                            parts[..=i].join(".")
+                        ))
+                    })?;
+                }
+            }
+        }
+        let c: Self = doc.try_into().map_err(|e| {
+            TrainError::Config(format!(
+                "after overrides {sets:?}: {e}",
+                sets = sets.iter().map(|s| s.as_ref()).collect::<Vec<_>>()
+            ))
+        })?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Check ranges and the model configuration.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(TrainError::Config(m));
+        match &self.model {
+            ModelConfig::A(a) => a.validate()?,
+            ModelConfig::B(b) => b.validate()?,
+        }
+        let o = &self.optimizer;
+        if !(o.lr.is_finite() && o.lr > 0.0) {
+            return bad(format!("optimizer.lr must be > 0, got {}", o.lr));
+        }
+        if !(0.0..1.0).contains(&o.beta1) || !(0.0..1.0).contains(&o.beta2) {
+            return bad("optimizer.beta1/beta2 must lie in [0, 1)".into());
+        }
+        if o.epsilon <= 0.0 || o.weight_decay < 0.0 {
+            return bad("optimizer.epsilon must be > 0 and weight_decay >= 0".into());
+        }
+        if let Some(c) = o.grad_clip_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return bad(format!("optimizer.grad_clip_norm must be > 0, got {c}"));
+        }
+        let s = &self.schedule;
+        if s.kind == ScheduleKind::Cosine && (s.t_max == 0 || s.eta_min_factor < 0.0) {
+            return bad("schedule.t_max must be > 0 and eta_min_factor >= 0 for cosine".into());
+        }
+        if s.kind == ScheduleKind::Step && (s.step_size == 0 || s.gamma <= 0.0) {
+            return bad("schedule.step_size and gamma must be > 0 for step".into());
+        }
+        if self.data.batch_size == 0 || self.data.max_tokens == 0 {
+            return bad("data.batch_size and data.max_tokens must be > 0".into());
+        }
+        if self.data.lane_sampling_rate == 0 {
+            return bad("data.lane_sampling_rate must be > 0".into());
+        }
+        let l = &self.limits;
+        if l.epochs.is_none() && l.max_steps.is_none() && l.max_minutes.is_none() {
+            return bad(
+                "set at least one of limits.epochs, limits.max_steps, limits.max_minutes".into(),
+            );
+        }
+        if let Some(m) = l.max_minutes
+            && !(m.is_finite() && m > 0.0)
+        {
+            return bad(format!("limits.max_minutes must be > 0, got {m}"));
+        }
+        if self.checkpoint.every_steps == 0 || self.checkpoint.log_every_steps == 0 {
+            return bad("checkpoint.every_steps and log_every_steps must be > 0".into());
+        }
+        Ok(())
+    }
+
+    /// `"a"` or `"b"`.
+    pub fn variant(&self) -> &'static str {
+        match self.model {
+            ModelConfig::A(_) => "a",
+            ModelConfig::B(_) => "b",
+        }
+    }
+}
+
+fn parse_value(raw: &str) -> toml::Value {
+    match format!("v = {raw}").parse::<toml::Table>() {
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(raw.into())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_round_trip_through_toml() {
+        for name in PRESETS {
+            let c = TrainConfig::preset(name).unwrap();
+            let text = c.to_toml().unwrap();
+            assert_eq!(TrainConfig::from_toml(&text).unwrap(), c, "{name}");
+        }
+    }
+
+    #[test]
+    fn overrides_reach_nested_fields_and_are_validated() {
+        let c = TrainConfig::demo_small()
+            .with_overrides(&[
+                "optimizer.lr=3e-4",
+                "model.dim=32",
+                "limits.epochs=2",
+                "validation.metric=\"val-loss\"",
+            ])
+            .unwrap();
+        assert_eq!(c.optimizer.lr, 3e-4);
+        assert_eq!(c.limits.epochs, Some(2));
+        assert_eq!(c.validation.metric, SelectMetric::ValLoss);
+        match c.model {
+            ModelConfig::A(a) => assert_eq!(a.dim, 32),
+            _ => panic!("variant changed"),
+        }
+        let err = TrainConfig::demo_small()
+            .with_overrides(&["optimizer.lr=-1"])
+            .unwrap_err();
+        assert!(err.to_string().contains("optimizer.lr"), "{err}");
+        let err = TrainConfig::demo_small()
+            .with_overrides(&["optimizer.no_such_field=1"])
+            .unwrap_err();
+        assert!(err.to_string().contains("no_such_field"), "{err}");
+        assert!(TrainConfig::demo_small().with_overrides(&["lr"]).is_err());
+    }
+}

@@ -1,0 +1,502 @@
+//! Training and validation data for variant A: TFRecord shards through the features crate's
+//! [`ABatchStream`], or scenes of the synthetic world generated in memory, or rows already in
+//! memory; batches of plain arrays ([`features::stream::ABatch`]) in an order that depends only
+//! on (seed, epoch), with an optional in-memory cache after the first epoch.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use features::a::example::{ExampleArrays, FUTURE_STEPS, HISTORY_STEPS};
+use features::a::sample::{AOptions, a_samples};
+use features::a::tokens::TokenOptions;
+use features::a::vectorize::TargetSelection;
+use features::rng::Rng;
+use features::stream::{ABatch, ABatchStream, StreamConfig};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{DataConfig, Targets};
+use crate::error::{Result, TrainError};
+
+/// One variant-A sample in batch layout (L = padded token count).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ARow {
+    /// `[L]` token types (pad 10).
+    pub env_idx: Vec<i32>,
+    /// `[L, 2]` token positions, metres, target frame.
+    pub env_pos: Vec<f32>,
+    /// `[L]` true = real token.
+    pub env_mask: Vec<bool>,
+    /// `[11]` target history types.
+    pub ego_idx: Vec<i32>,
+    /// `[11, 2]` target history positions.
+    pub ego_pos: Vec<f32>,
+    /// `[80, 2]` future positions.
+    pub gt_future: Vec<f32>,
+    /// `[80]` 0/1 availability of the future.
+    pub gt_avail: Vec<i64>,
+    /// `[3]` frame (shift x, shift y, yaw).
+    pub frame: [f32; 3],
+    /// Scenario of the sample.
+    pub scenario_id: String,
+    /// WOMD object id of the target agent.
+    pub object_id: i64,
+}
+
+/// Where samples come from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DataSource {
+    /// TFRecord shards in the formats the features stream reads.
+    Shards(Vec<PathBuf>),
+    /// Scenes `first..first+count` of the synthetic world, generated in memory.
+    Synthetic {
+        /// World configuration.
+        config: synth::SynthConfig,
+        /// World seed.
+        seed: u64,
+        /// First scene index.
+        first: u64,
+        /// Number of scenes.
+        count: u64,
+    },
+    /// Rows already in memory (not recorded in `RUN/data.json`).
+    #[serde(skip)]
+    Rows(Arc<Vec<ARow>>),
+}
+
+/// The training set and an optional validation set.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TrainData {
+    /// Training samples.
+    pub train: DataSource,
+    /// Validation samples (periodic validation and best-checkpoint selection need them).
+    pub val: Option<DataSource>,
+}
+
+/// Where the sample stream is: epoch and batches already consumed in it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct StreamPosition {
+    /// Epoch (0-based).
+    pub epoch: u64,
+    /// Batches of this epoch already used.
+    pub batches: u64,
+}
+
+/// The feature options a data configuration implies.
+pub fn a_options(cfg: &DataConfig) -> AOptions {
+    AOptions {
+        targets: match cfg.targets {
+            Targets::TracksToPredict => TargetSelection::TracksToPredict,
+            Targets::AllValidNow => TargetSelection::AllValidNow,
+        },
+        tokens: TokenOptions {
+            lane_sampling_rate: cfg.lane_sampling_rate,
+            truncate_nearest: true,
+            max_len: cfg.max_tokens,
+            ..TokenOptions::default()
+        },
+        augment_seed: None,
+    }
+}
+
+/// Samples of scenes `first..first+count` of the synthetic world, in scene order, and the
+/// number of samples left out because their target type has no model-A embedding
+/// (`ego_idx` outside 0..=5: agents of type unset/other).
+pub fn synthetic_rows(
+    world: &synth::SynthConfig,
+    seed: u64,
+    first: u64,
+    count: u64,
+    cfg: &DataConfig,
+) -> Result<(Vec<ARow>, usize)> {
+    let opts = a_options(cfg);
+    let per_scene: Vec<Result<Vec<ARow>>> = (first..first + count)
+        .into_par_iter()
+        .map(|i| {
+            let scenario = synth::generate_scenario(world, seed, i)?;
+            let ex = ExampleArrays::from_scenario(&scenario)?;
+            let samples = a_samples(&ex, &opts)?;
+            Ok(samples
+                .iter()
+                .map(|s| {
+                    let p = s.env.padded(cfg.max_tokens);
+                    let flat = |v: &[[f32; 2]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+                    ARow {
+                        env_idx: p.idx,
+                        env_pos: flat(&p.pos),
+                        env_mask: p.mask,
+                        ego_idx: s.ego.idx.to_vec(),
+                        ego_pos: flat(&s.ego.pos),
+                        gt_future: flat(&s.stage1.gt_future),
+                        gt_avail: s.stage1.gt_future_avail.clone(),
+                        frame: [
+                            s.stage1.frame.shift[0],
+                            s.stage1.frame.shift[1],
+                            s.stage1.frame.yaw,
+                        ],
+                        scenario_id: s.stage1.scenario_id.clone(),
+                        object_id: s.stage1.object_id as i64,
+                    }
+                })
+                .collect())
+        })
+        .collect();
+    let mut rows = Vec::new();
+    let mut skipped = 0;
+    for r in per_scene {
+        for row in r? {
+            if row_is_usable(&row) {
+                rows.push(row);
+            } else {
+                skipped += 1;
+            }
+        }
+    }
+    Ok((rows, skipped))
+}
+
+fn row_is_usable(r: &ARow) -> bool {
+    r.ego_idx.iter().all(|&t| (0..6).contains(&t))
+        && r.env_idx.iter().all(|&t| (0..11).contains(&t))
+        && r.gt_avail.iter().any(|&a| a != 0)
+}
+
+/// Split a batch into rows. b: [B, ...] -> B rows
+pub fn rows_of_batch(b: &ABatch) -> Vec<ARow> {
+    let (l, h, f) = (b.max_len, HISTORY_STEPS, FUTURE_STEPS);
+    (0..b.size)
+        .map(|i| ARow {
+            env_idx: b.env_idx[i * l..(i + 1) * l].to_vec(),
+            env_pos: b.env_pos[i * l * 2..(i + 1) * l * 2].to_vec(),
+            env_mask: b.env_mask[i * l..(i + 1) * l].to_vec(),
+            ego_idx: b.ego_idx[i * h..(i + 1) * h].to_vec(),
+            ego_pos: b.ego_pos[i * h * 2..(i + 1) * h * 2].to_vec(),
+            gt_future: b.gt_future[i * f * 2..(i + 1) * f * 2].to_vec(),
+            gt_avail: b.gt_future_avail[i * f..(i + 1) * f].to_vec(),
+            frame: [b.frame[i * 3], b.frame[i * 3 + 1], b.frame[i * 3 + 2]],
+            scenario_id: b.scenario_id[i].clone(),
+            object_id: b.object_id[i],
+        })
+        .collect()
+}
+
+/// Join rows of one padded length into a batch. rows: B × row -> [B, ...]
+pub fn batch_of_rows(rows: &[&ARow]) -> ABatch {
+    let max_len = rows.first().map_or(0, |r| r.env_idx.len());
+    ABatch {
+        size: rows.len(),
+        max_len,
+        env_idx: rows
+            .iter()
+            .flat_map(|r| r.env_idx.iter().copied())
+            .collect(),
+        env_pos: rows
+            .iter()
+            .flat_map(|r| r.env_pos.iter().copied())
+            .collect(),
+        env_mask: rows
+            .iter()
+            .flat_map(|r| r.env_mask.iter().copied())
+            .collect(),
+        env_pos_b: None,
+        ego_idx: rows
+            .iter()
+            .flat_map(|r| r.ego_idx.iter().copied())
+            .collect(),
+        ego_pos: rows
+            .iter()
+            .flat_map(|r| r.ego_pos.iter().copied())
+            .collect(),
+        gt_future: rows
+            .iter()
+            .flat_map(|r| r.gt_future.iter().copied())
+            .collect(),
+        gt_future_avail: rows
+            .iter()
+            .flat_map(|r| r.gt_avail.iter().copied())
+            .collect(),
+        frame: rows.iter().flat_map(|r| r.frame).collect(),
+        scenario_id: rows.iter().map(|r| r.scenario_id.clone()).collect(),
+        object_id: rows.iter().map(|r| r.object_id).collect(),
+    }
+}
+
+/// The batch sequence of one data source.
+pub(crate) struct Loader {
+    source: DataSource,
+    cfg: DataConfig,
+    seed: u64,
+    /// Shuffle and drop the last incomplete batch (training) or keep input order (validation).
+    training: bool,
+    cache: Option<Arc<Vec<ARow>>>,
+    /// Samples left out (no model-A embedding for the target type, or no future).
+    pub(crate) skipped: usize,
+    state: EpochState,
+}
+
+enum EpochState {
+    Idle,
+    Stream {
+        stream: Box<ABatchStream>,
+        collect: Option<Vec<ARow>>,
+    },
+    Memory {
+        rows: Arc<Vec<ARow>>,
+        order: Vec<usize>,
+        next: usize,
+    },
+}
+
+impl Loader {
+    /// A loader; synthetic sources are generated here (once).
+    pub(crate) fn new(
+        source: DataSource,
+        cfg: &DataConfig,
+        seed: u64,
+        training: bool,
+    ) -> Result<Self> {
+        let mut skipped = 0;
+        let cache = match &source {
+            DataSource::Shards(paths) => {
+                if paths.is_empty() {
+                    return Err(TrainError::Data("no data files given".into()));
+                }
+                for p in paths {
+                    if !p.is_file() {
+                        return Err(TrainError::Data(format!(
+                            "{}: not a file (expected a TFRecord shard)",
+                            p.display()
+                        )));
+                    }
+                }
+                None
+            }
+            DataSource::Synthetic {
+                config,
+                seed: world_seed,
+                first,
+                count,
+            } => {
+                let (rows, s) = synthetic_rows(config, *world_seed, *first, *count, cfg)?;
+                skipped = s;
+                Some(Arc::new(rows))
+            }
+            DataSource::Rows(rows) => Some(rows.clone()),
+        };
+        if let Some(rows) = &cache {
+            if rows.is_empty() {
+                return Err(TrainError::Data(
+                    "the data source holds no usable sample".into(),
+                ));
+            }
+            if let Some(r) = rows.iter().find(|r| r.env_idx.len() != cfg.max_tokens) {
+                return Err(TrainError::Data(format!(
+                    "a sample has {} tokens, data.max_tokens is {}",
+                    r.env_idx.len(),
+                    cfg.max_tokens
+                )));
+            }
+        }
+        Ok(Self {
+            source,
+            cfg: cfg.clone(),
+            seed,
+            training,
+            cache,
+            skipped,
+            state: EpochState::Idle,
+        })
+    }
+
+    /// Samples held in memory (known once cached).
+    pub(crate) fn cached_len(&self) -> Option<usize> {
+        self.cache.as_ref().map(|c| c.len())
+    }
+
+    /// Batches per epoch when known (in memory).
+    pub(crate) fn batches_per_epoch(&self) -> Option<u64> {
+        let n = self.cached_len()? as u64;
+        let bs = self.cfg.batch_size as u64;
+        Some(if self.training && self.cfg.drop_last {
+            n / bs
+        } else {
+            n.div_ceil(bs)
+        })
+    }
+
+    fn stream(&self, epoch: u64) -> Result<ABatchStream> {
+        let DataSource::Shards(paths) = &self.source else {
+            return Err(TrainError::Data(
+                "internal: stream over a memory source".into(),
+            ));
+        };
+        let mut sc = StreamConfig::new(paths.clone());
+        sc.batch_size = self.cfg.batch_size;
+        sc.shuffle_buffer = if self.training {
+            self.cfg.shuffle_buffer
+        } else {
+            0
+        };
+        sc.seed = self.seed;
+        sc.epoch = epoch;
+        sc.threads = self.cfg.threads;
+        sc.drop_last = self.training && self.cfg.drop_last;
+        sc.options = a_options(&self.cfg);
+        Ok(ABatchStream::new(sc)?)
+    }
+
+    /// Read the whole source once (epoch 0 order) into the cache, without yielding batches:
+    /// what a resumed run does when it continues after the first epoch with
+    /// `data.cache_in_memory`.
+    fn fill_cache(&mut self) -> Result<()> {
+        let mut rows = Vec::new();
+        for b in self.stream(0)? {
+            let b = b?;
+            rows.extend(rows_of_batch(&b).into_iter().filter(row_is_usable));
+        }
+        if rows.is_empty() {
+            return Err(TrainError::Data(
+                "the data files hold no usable sample".into(),
+            ));
+        }
+        self.cache = Some(Arc::new(rows));
+        Ok(())
+    }
+
+    /// Start `epoch` and skip its first `skip` batches.
+    pub(crate) fn start_epoch(&mut self, epoch: u64, skip: u64) -> Result<()> {
+        let use_memory = self.cache.is_some() || (self.cfg.cache_in_memory && epoch > 0);
+        if use_memory {
+            if self.cache.is_none() {
+                self.fill_cache()?;
+            }
+            let rows = self.cache.clone().expect("filled above");
+            let mut order: Vec<usize> = (0..rows.len()).collect();
+            if self.training && self.cfg.shuffle_buffer > 0 {
+                let mut rng = Rng::derive(self.seed, &[epoch, 0xca5e]);
+                for i in (1..order.len()).rev() {
+                    order.swap(i, rng.below(i + 1));
+                }
+            }
+            let next = (skip as usize)
+                .saturating_mul(self.cfg.batch_size)
+                .min(order.len());
+            self.state = EpochState::Memory { rows, order, next };
+        } else {
+            let stream = Box::new(self.stream(epoch)?);
+            let collect = (self.cfg.cache_in_memory && epoch == 0 && skip == 0).then(Vec::new);
+            self.state = EpochState::Stream { stream, collect };
+            for _ in 0..skip {
+                match self.next_batch() {
+                    Some(r) => drop(r?),
+                    None => break,
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The next batch of the current epoch, or `None` at its end.
+    pub(crate) fn next_batch(&mut self) -> Option<Result<ABatch>> {
+        let bs = self.cfg.batch_size;
+        let drop_last = self.training && self.cfg.drop_last;
+        match &mut self.state {
+            EpochState::Idle => None,
+            EpochState::Memory { rows, order, next } => {
+                let left = order.len() - *next;
+                if left == 0 || (left < bs && drop_last) {
+                    return None;
+                }
+                let n = left.min(bs);
+                let picked: Vec<&ARow> =
+                    order[*next..*next + n].iter().map(|&i| &rows[i]).collect();
+                *next += n;
+                Some(Ok(batch_of_rows(&picked)))
+            }
+            EpochState::Stream { stream, collect } => loop {
+                match stream.next() {
+                    None => {
+                        if let Some(rows) = collect.take()
+                            && !rows.is_empty()
+                        {
+                            self.cache = Some(Arc::new(rows));
+                        }
+                        self.state = EpochState::Idle;
+                        return None;
+                    }
+                    Some(Err(e)) => return Some(Err(e.into())),
+                    Some(Ok(b)) => {
+                        let rows = rows_of_batch(&b);
+                        let usable: Vec<&ARow> = rows.iter().filter(|r| row_is_usable(r)).collect();
+                        self.skipped += rows.len() - usable.len();
+                        if usable.is_empty() {
+                            continue;
+                        }
+                        if let Some(c) = collect {
+                            c.extend(usable.iter().map(|r| (*r).clone()));
+                        }
+                        return Some(Ok(if usable.len() == rows.len() {
+                            b
+                        } else {
+                            batch_of_rows(&usable)
+                        }));
+                    }
+                }
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::TrainConfig;
+
+    fn small_data() -> DataConfig {
+        let mut c = TrainConfig::demo_small().data;
+        c.batch_size = 4;
+        c.max_tokens = 64;
+        c
+    }
+
+    #[test]
+    fn rows_and_batches_round_trip() {
+        let cfg = small_data();
+        let (rows, _) = synthetic_rows(&synth::SynthConfig::default(), 3, 0, 2, &cfg).unwrap();
+        assert!(rows.len() >= 2);
+        let refs: Vec<&ARow> = rows.iter().collect();
+        let b = batch_of_rows(&refs);
+        assert_eq!(b.size, rows.len());
+        assert_eq!(b.env_idx.len(), rows.len() * 64);
+        assert_eq!(rows_of_batch(&b), rows);
+    }
+
+    #[test]
+    fn memory_epochs_are_seeded_permutations_and_skip_resumes() {
+        let cfg = small_data();
+        let src = DataSource::Synthetic {
+            config: synth::SynthConfig::default(),
+            seed: 3,
+            first: 0,
+            count: 3,
+        };
+        let mut a = Loader::new(src.clone(), &cfg, 11, true).unwrap();
+        let mut b = Loader::new(src, &cfg, 11, true).unwrap();
+        let collect = |l: &mut Loader| {
+            let mut v = Vec::new();
+            while let Some(x) = l.next_batch() {
+                v.push(x.unwrap());
+            }
+            v
+        };
+        a.start_epoch(1, 0).unwrap();
+        let e1 = collect(&mut a);
+        a.start_epoch(2, 0).unwrap();
+        let e2 = collect(&mut a);
+        assert_eq!(e1.len() as u64, a.batches_per_epoch().unwrap());
+        assert_ne!(e1, e2, "epochs reshuffle");
+        b.start_epoch(1, 2).unwrap();
+        assert_eq!(collect(&mut b), e1[2..].to_vec());
+    }
+}

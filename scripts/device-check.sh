@@ -1,0 +1,136 @@
+#!/usr/bin/env bash
+# GPU device check (issue #9 item 5): build with a GPU feature, run the model tests on the GPU,
+# run `redmotion bench --device`, and write every log plus a summary to $OUT.
+#
+#   scripts/device-check.sh prepare   build here (needs cargo) into .devcheck/ for carrying
+#   scripts/device-check.sh run       run what .devcheck/ holds (the GPU machine; no cargo needed)
+#   scripts/device-check.sh           both, on a GPU machine that has cargo
+#
+# Settings (environment):
+#   FEATURE  cuda | vulkan                    (default cuda)
+#   DEVICE   the device to test, e.g. cuda:0  (default cuda:0 or vulkan:0 after FEATURE)
+#   PARITY   a | b | all: which parity fixtures to bundle and run (default all)
+#   SHARED   the shared folder with fixtures/ (default ../shared)
+#   OUT      where results go (default ./devcheck-out)
+#
+# Why two stages: the GPU machines of this workplace have no Rust toolchain and no network,
+# so the binaries are built on a CPU machine and carried (.devcheck/, at most 64 MiB with the
+# fixtures: PARITY=a or PARITY=b keeps one model's fixtures only). With FEATURE=cuda the build
+# itself needs the LLVM bundle of tracel-llvm-bundler in ~/.local/share/tracel/ (downloaded at
+# build time; see crates/model/Cargo.toml). FEATURE=vulkan builds offline and needs the Vulkan
+# loader on the GPU machine, which `prepare` downloads as Debian packages.
+#
+# The run stage keeps to 5 minutes: every step has its own timeout, and their sum is 285 s.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+
+FEATURE=${FEATURE:-cuda}
+case "$FEATURE" in
+  cuda) DEVICE=${DEVICE:-cuda:0} ;;
+  vulkan) DEVICE=${DEVICE:-vulkan:0} ;;
+  *) echo "FEATURE must be cuda or vulkan, not '$FEATURE'" >&2; exit 2 ;;
+esac
+PARITY=${PARITY:-all}
+case "$PARITY" in a|b|all) ;; *) echo "PARITY must be a, b or all, not '$PARITY'" >&2; exit 2 ;; esac
+SHARED=${SHARED:-../shared}
+OUT=${OUT:-$PWD/devcheck-out}
+BUNDLE=.devcheck
+
+prepare() {
+  command -v cargo >/dev/null || { echo "prepare needs cargo" >&2; return 1; }
+  if [ "$FEATURE" = cuda ] && [ ! -e "$HOME/.local/share/tracel/tracel-llvm-23.1.0-4/.tracel-llvm-installed" ]; then
+    echo "warning: no LLVM bundle in ~/.local/share/tracel/tracel-llvm-23.1.0-4: the cuda build" \
+         "downloads it from the internet and fails offline (use FEATURE=vulkan there)" >&2
+  fi
+  rm -rf "$BUNDLE" && mkdir -p "$BUNDLE/bin"
+  grep -qx '/.devcheck/' .git/info/exclude 2>/dev/null || echo '/.devcheck/' >> .git/info/exclude
+  local target=${CARGO_TARGET_DIR:-target}
+  # Test binaries: the library's unit tests (device parsing) and the integration tests.
+  cargo test --release -p model --features "$FEATURE" --no-run --message-format=json \
+      --lib --test parity_a --test parity_b --test mixed_precision > "$BUNDLE/build.json" || return 1
+  python3 - "$BUNDLE" <<'EOF' || return 1
+import json, shutil, sys
+bundle = sys.argv[1]
+for line in open(f"{bundle}/build.json"):
+    msg = json.loads(line)
+    exe = msg.get("executable")
+    if msg.get("reason") == "compiler-artifact" and exe and msg["profile"]["test"]:
+        kind, name = msg["target"]["kind"][0], msg["target"]["name"]
+        shutil.copy(exe, f"{bundle}/bin/{'device' if kind == 'lib' else name}")
+EOF
+  cargo build --release -p redmotion --features "model/$FEATURE" || return 1
+  cp "$target/release/redmotion" "$BUNDLE/bin/"
+  strip "$BUNDLE"/bin/* 2>/dev/null || true
+  # Fixtures, under the layout testdata expects (REDMOTION_SHARED points here at run time).
+  mkdir -p "$BUNDLE/shared/fixtures/model"
+  local f files=()
+  [ "$PARITY" != b ] && files+=(model-a.safetensors a-inputs.safetensors a-outputs-fixed.safetensors
+                                a-outputs-legacy.safetensors a-grads.safetensors a-barlow.safetensors)
+  [ "$PARITY" != a ] && files+=(model-b.safetensors b-inputs.safetensors b-outputs.safetensors)
+  for f in "${files[@]}"; do
+    cp "$SHARED/fixtures/model/$f" "$BUNDLE/shared/fixtures/model/" || return 1
+  done
+  if [ "$FEATURE" = vulkan ]; then
+    # The Vulkan loader for the GPU machine (the NVIDIA driver there brings the ICD).
+    mkdir -p "$BUNDLE/gl" /tmp/devcheck-apt/partial
+    local o='-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/devcheck-apt'
+    # shellcheck disable=SC2086
+    apt-get $o update -qq && (cd "$BUNDLE/gl" && apt-get $o download libvulkan1) || return 1
+  fi
+  printf 'FEATURE=%s\nDEVICE=%s\nPARITY=%s\n' "$FEATURE" "$DEVICE" "$PARITY" > "$BUNDLE/settings"
+  du -sh "$BUNDLE"/* "$BUNDLE"
+  local mib=$(( $(du -sk "$BUNDLE" | cut -f1) / 1024 ))
+  [ "$mib" -le 64 ] || echo "warning: $BUNDLE is $mib MiB, over the 64 MiB carry limit: use PARITY=a or PARITY=b" >&2
+}
+
+# step NAME SECONDS CMD...: run with a timeout, log to $OUT/NAME.log, record rc and time.
+step() {
+  local name=$1 limit=$2; shift 2
+  local t0=$SECONDS rc
+  echo "== $name (limit ${limit}s): $*" | tee -a "$OUT/summary.txt"
+  timeout "$limit" "$@" > "$OUT/$name.log" 2>&1
+  rc=$?
+  echo "   rc=$rc wall=$(( SECONDS - t0 ))s" | tee -a "$OUT/summary.txt"
+  tail -n 3 "$OUT/$name.log" | sed 's/^/   | /' | tee -a "$OUT/summary.txt"
+  return $rc
+}
+
+run() {
+  [ -d "$BUNDLE/bin" ] || { echo "no $BUNDLE/bin: run 'prepare' first" >&2; return 1; }
+  if [ -f "$BUNDLE/settings" ]; then
+    # shellcheck disable=SC1091
+    . "$BUNDLE/settings"
+  fi
+  mkdir -p "$OUT" && : > "$OUT/summary.txt"
+  echo "device check: FEATURE=$FEATURE DEVICE=$DEVICE PARITY=$PARITY $(date -u +%FT%TZ)" | tee -a "$OUT/summary.txt"
+  if compgen -G "$BUNDLE/gl/*.deb" > /dev/null; then
+    for f in "$BUNDLE"/gl/*.deb; do dpkg -x "$f" /; done
+    ldconfig
+  fi
+  local icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
+  [ -z "${VK_DRIVER_FILES:-}" ] && [ -f "$icd" ] && export VK_DRIVER_FILES=$icd
+  step gpu 10 nvidia-smi
+  export REDMOTION_DEVICE=$DEVICE REDMOTION_SHARED=$PWD/$BUNDLE/shared RUST_BACKTRACE=1
+  # CI=true: a missing fixture fails instead of skipping.
+  export CI=true
+  local fails=0
+  step unit 20 "$BUNDLE/bin/device" --test-threads=1 device:: || fails=$((fails + 1))
+  step mixed_precision 45 "$BUNDLE/bin/mixed_precision" --nocapture || fails=$((fails + 1))
+  if [ "$PARITY" != b ]; then
+    step parity_a 60 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
+  fi
+  if [ "$PARITY" != a ]; then
+    step parity_b 60 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
+  fi
+  step bench 90 "$BUNDLE/bin/redmotion" bench --device "$DEVICE" || fails=$((fails + 1))
+  cp "$OUT/bench.log" "$OUT/bench.txt" 2>/dev/null
+  echo "device check done: $fails step(s) failed" | tee -a "$OUT/summary.txt"
+  [ "$fails" -eq 0 ]
+}
+
+case "${1:-all}" in
+  prepare) prepare ;;
+  run) run ;;
+  all) prepare && run ;;
+  *) echo "usage: $0 [prepare|run|all]" >&2; exit 2 ;;
+esac
