@@ -1,13 +1,37 @@
 //! Turning `--checkpoint` (a training run, a checkpoint folder, or reference weights) into a
 //! [`predict::Predictor`], and reading `--data` into scenes chunk by chunk.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use features::a::tokens::TokenOptions;
 use scene::Scenario;
 
 use crate::datasets::{Input, for_each_scenario};
+
+/// The arguments of every command that runs a trained or imported network on scenes.
+#[derive(clap::Args, Debug)]
+pub struct NetworkArgs {
+    /// A training run folder, a checkpoint folder, or a reference weights file.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Model configuration for a bare weights file: `paper-a`, `tra-dec-b` or a model TOML.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// Scenes: WOMD Scenario / tf.Example shards (files, directories, globs) or AV2 folders.
+    #[arg(long, required = true, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Samples per forward.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+}
+
+impl NetworkArgs {
+    /// The predictor of `--checkpoint` (see [`load_predictor`]).
+    pub fn load(&self) -> Result<Box<dyn predict::Predictor>> {
+        load_predictor(&self.checkpoint, self.model.as_deref(), self.batch_size)
+    }
+}
 
 /// A network loaded from `path`. `preset` names the model configuration of a bare weights file
 /// (`paper-a`, `tra-dec-b`, or a model TOML path).

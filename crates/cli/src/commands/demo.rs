@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use predict::evaluate::{Evaluation, Evaluator};
+use predict::evaluate::Evaluation;
 use predict::{ConstantVelocity, ModelAPredictor, Predictor};
 use scene::Scenario;
 use serde_json::json;
@@ -70,16 +70,18 @@ fn write_split(world: &synth::SynthConfig, seed: u64, split: &Split) -> Result<V
     Ok(scenes)
 }
 
+/// WOMD metrics and forecasts of `predictor` on the held-out scenes.
 fn evaluate_on(
     predictor: &dyn Predictor,
     scenes: &[Scenario],
 ) -> Result<(Evaluation, Vec<predict::SceneForecast>)> {
     let config = metrics::MotionMetricsConfig::challenge();
-    let mut ev = Evaluator::new(&config, true)?;
-    for part in scenes.chunks(32) {
-        ev.add(predictor, part)?;
-    }
-    Ok((ev.finish(), ev.forecasts().to_vec()))
+    Ok(predict::evaluate::evaluate(
+        predictor,
+        scenes,
+        &config,
+        &mut |_| {},
+    )?)
 }
 
 fn summary_json(e: &Evaluation) -> serde_json::Value {

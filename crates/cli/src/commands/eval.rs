@@ -6,25 +6,15 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use predict::evaluate::Evaluator;
 
-use crate::predictors::{count_scenes, for_each_chunk, load_predictor};
+use crate::predictors::{NetworkArgs, count_scenes, for_each_chunk};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A training run folder, a checkpoint folder, or a reference weights file.
-    #[arg(long)]
-    pub checkpoint: PathBuf,
-    /// Model configuration for a bare weights file: `paper-a`, `tra-dec-b` or a model TOML.
-    #[arg(long)]
-    pub model: Option<String>,
-    /// Scenes: WOMD Scenario / tf.Example shards (files, directories, globs) or AV2 folders.
-    #[arg(long, required = true, num_args = 1..)]
-    pub data: Vec<PathBuf>,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Also evaluate the constant-velocity baseline on the same scenes.
     #[arg(long)]
     pub baseline: bool,
-    /// Samples per forward.
-    #[arg(long, default_value_t = 64)]
-    pub batch_size: usize,
     /// A `MotionMetricsConfig` text proto (default: the motion challenge config).
     #[arg(long)]
     pub metrics_config: Option<PathBuf>,
@@ -35,8 +25,8 @@ pub struct Args {
 
 pub fn run(args: Args) -> Result<()> {
     let config = super::evaluate::metrics_config(args.metrics_config.as_ref())?;
-    let predictor = load_predictor(&args.checkpoint, args.model.as_deref(), args.batch_size)?;
-    let inputs = crate::datasets::resolve(&args.data)?;
+    let predictor = args.network.load()?;
+    let inputs = crate::datasets::resolve(&args.network.data)?;
     let bar = crate::progress::bar(count_scenes(&inputs)?, "evaluating");
     let baseline = predict::ConstantVelocity::default();
     let mut model_eval = Evaluator::new(&config, false)?;
@@ -55,11 +45,11 @@ pub fn run(args: Args) -> Result<()> {
         "{} on {} scenes ({})\n{}",
         predictor.name(),
         model_eval.scenes(),
-        args.checkpoint.display(),
+        args.network.checkpoint.display(),
         model_result.to_table()
     );
     let mut json = serde_json::json!({
-        "checkpoint": args.checkpoint,
+        "checkpoint": args.network.checkpoint,
         "scenes": model_eval.scenes(),
         "model": model_result.to_json(),
     });

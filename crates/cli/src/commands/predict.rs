@@ -9,25 +9,15 @@ use metrics::submission::womd_file::SubmissionHeader;
 use metrics::validate::ScenarioRequirements;
 use predict::submission::{SubmissionFormat, write_submission};
 
-use crate::predictors::{count_scenes, for_each_chunk, load_predictor};
+use crate::predictors::{NetworkArgs, count_scenes, for_each_chunk};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// A training run folder, a checkpoint folder, or a reference weights file.
-    #[arg(long)]
-    pub checkpoint: PathBuf,
-    /// Model configuration for a bare weights file: `paper-a`, `tra-dec-b` or a model TOML.
-    #[arg(long)]
-    pub model: Option<String>,
-    /// Scenes: WOMD Scenario / tf.Example shards (files, directories, globs) or AV2 folders.
-    #[arg(long, required = true, num_args = 1..)]
-    pub data: Vec<PathBuf>,
+    #[command(flatten)]
+    pub network: NetworkArgs,
     /// Output: `.binproto` / `.tar.gz` (WOMD) or `.parquet` (AV2).
     #[arg(long)]
     pub out: PathBuf,
-    /// Samples per forward.
-    #[arg(long, default_value_t = 64)]
-    pub batch_size: usize,
     /// Submission header: the e-mail of your WOMD challenge account (required by the server).
     #[arg(long)]
     pub account: Option<String>,
@@ -45,8 +35,8 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let format = SubmissionFormat::from_path(&args.out)?;
     let config = metrics::MotionMetricsConfig::challenge();
-    let predictor = load_predictor(&args.checkpoint, args.model.as_deref(), args.batch_size)?;
-    let inputs = crate::datasets::resolve(&args.data)?;
+    let predictor = args.network.load()?;
+    let inputs = crate::datasets::resolve(&args.network.data)?;
     let is_av2 = inputs
         .iter()
         .all(|i| i.kind == crate::datasets::InputKind::Av2);
@@ -85,7 +75,11 @@ pub fn run(args: Args) -> Result<()> {
             args.author.clone()
         },
         affiliation: args.affiliation.clone().unwrap_or_default(),
-        description: format!("{} from {}", predictor.name(), args.checkpoint.display()),
+        description: format!(
+            "{} from {}",
+            predictor.name(),
+            args.network.checkpoint.display()
+        ),
         ..Default::default()
     };
     write_submission(&args.out, &av2_scenes, &forecasts, &header, &config)
