@@ -54,6 +54,12 @@ enum Command {
     /// Train a RedMotion network on CPU (AdamW, schedules, validation, atomic checkpoints), or
     /// continue a run exactly with --resume.
     Train(commands::train::Args),
+    /// Road Barlow Twins pre-training of model A (mean-ag, learned-ag, env-traj, red-mae), or
+    /// PreTraM / Traj-MAE / GraphDINO on the baseline, with checkpoints and exact resume;
+    /// fine-tune with `train --init-from RUN`.
+    Pretrain(commands::pretrain::Args),
+    /// Reproducible experiments of the paper on the synthetic world (label-efficiency: Table 1).
+    Experiment(commands::experiment::Args),
     /// Draw one scenario top-down (PNG or SVG): map, agents, past, ground-truth future and
     /// predicted modes coloured by confidence, with legend and scale bar.
     Render(commands::render::Args),
@@ -88,6 +94,8 @@ fn run(command: Command) -> Result<()> {
         Command::Predict(args) => commands::predict::run(args),
         Command::Demo(args) => commands::demo::run(args),
         Command::Train(args) => commands::train::run(args),
+        Command::Pretrain(args) => commands::pretrain::run(args),
+        Command::Experiment(args) => commands::experiment::run(args),
         Command::Render(args) => commands::render::run(args),
     }
 }

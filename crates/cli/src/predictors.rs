@@ -59,6 +59,14 @@ pub fn load_predictor(
             batch_size,
             model::cpu(),
         ))),
+        train::LoadedModel::Baseline { model, .. } => {
+            Ok(Box::new(predict::ModelAPredictor::with_network(
+                predict::model_a::ANetwork::Baseline(model),
+                tokens,
+                batch_size,
+                model::cpu(),
+            )))
+        }
         train::LoadedModel::B { .. } => bail!(
             "predicting with variant B needs the variant-B feature pipeline, which does not \
              produce scene-level inputs yet; use a variant-A checkpoint or `redmotion infer` \

@@ -20,6 +20,7 @@ pub mod frame;
 pub mod rng;
 pub mod source;
 pub mod stream;
+pub mod subset;
 pub mod tensor;
 
 pub use error::{FeatureError, Result};

@@ -51,6 +51,9 @@ pub struct StreamConfig {
     /// Feature options. Token sequences longer than `tokens.max_len` are truncated to the
     /// nearest `max_len` tokens in the stream (batches need one shape; the reference crashes).
     pub options: AOptions,
+    /// Use only the scenes of this deterministic subset fraction
+    /// ([`crate::subset::in_scene_subset`]; 1 = all).
+    pub scene_fraction: f64,
 }
 
 impl StreamConfig {
@@ -66,6 +69,7 @@ impl StreamConfig {
             chunk_records: 16,
             drop_last: false,
             options: AOptions::default(),
+            scene_fraction: 1.0,
         }
     }
 }
@@ -306,6 +310,7 @@ impl<I: Send> Core<I> {
 /// Iterator of [`ABatch`]es (see the module docs).
 pub struct ABatchStream {
     options: AOptions,
+    scene_fraction: f64,
     core: Core<Item>,
 }
 
@@ -325,6 +330,7 @@ impl ABatchStream {
         })?;
         Ok(ABatchStream {
             options: cfg.options,
+            scene_fraction: cfg.scene_fraction,
             core,
         })
     }
@@ -356,8 +362,12 @@ impl Iterator for ABatchStream {
     fn next(&mut self) -> Option<Self::Item> {
         let opts = &self.options;
         let max_len = opts.tokens.max_len;
+        let fraction = self.scene_fraction;
         let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<Item>> {
             let arrays = crate::source::example_arrays(kind, path, rec)?;
+            if !crate::subset::in_scene_subset(&arrays.scenario_id, fraction) {
+                return Ok(Vec::new());
+            }
             Ok(a_samples(&arrays, opts)?
                 .iter()
                 .map(|s| to_item(s, max_len))
@@ -420,6 +430,9 @@ pub struct BStreamConfig {
     /// Training-time random scene frame (reference packer: 50 m, 3.14 rad); its seed is mixed
     /// with (`seed`, `epoch`) so that every epoch draws new frames.
     pub scene_jitter: Option<SceneJitter>,
+    /// Use only the scenes of this deterministic subset fraction
+    /// ([`crate::subset::in_scene_subset`]; 1 = all).
+    pub scene_fraction: f64,
 }
 
 impl BStreamConfig {
@@ -436,6 +449,7 @@ impl BStreamConfig {
             drop_last: false,
             preprocess: PreprocessOptions::default(),
             scene_jitter: None,
+            scene_fraction: 1.0,
         }
     }
 
@@ -574,6 +588,7 @@ fn b_batch(items: Vec<BInputs>) -> BBatch {
 pub struct BBatchStream {
     pack: PackOptions,
     preprocess: PreprocessOptions,
+    scene_fraction: f64,
     core: Core<BInputs>,
 }
 
@@ -604,6 +619,7 @@ impl BBatchStream {
         Ok(BBatchStream {
             pack,
             preprocess,
+            scene_fraction: cfg.scene_fraction,
             core,
         })
     }
@@ -634,8 +650,12 @@ impl Iterator for BBatchStream {
 
     fn next(&mut self) -> Option<Self::Item> {
         let (pack, pre) = (&self.pack, &self.preprocess);
+        let fraction = self.scene_fraction;
         let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<BInputs>> {
             let s = crate::source::scenario(kind, path, rec)?;
+            if !crate::subset::in_scene_subset(&s.id, fraction) {
+                return Ok(Vec::new());
+            }
             let p = pack_scenario(&s, pack)?;
             Ok(vec![preprocess(&p, pre)])
         };

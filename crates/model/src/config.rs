@@ -14,6 +14,25 @@ pub enum Projector {
     MeanVar,
     /// learned-ag: `learn_reduction_feats` per RED token, flattened (16·n_red inputs).
     Learned,
+    /// env-traj: one shared projector on (mean, variance) over the tokens of the trajectory
+    /// encoder output (view A) and of the RED tokens of view B (2·dim inputs).
+    TrajEnv,
+    /// red-mae: no projector; a reconstruction decoder (seed embeddings + block-local layers)
+    /// rebuilds the input embeddings of the other view from a masked view.
+    RedMae,
+}
+
+impl Projector {
+    /// The paper's name of the pre-training objective this head belongs to.
+    pub fn method_name(self) -> &'static str {
+        match self {
+            Projector::None => "none",
+            Projector::MeanVar => "mean-ag",
+            Projector::Learned => "learned-ag",
+            Projector::TrajEnv => "env-traj",
+            Projector::RedMae => "red-mae",
+        }
+    }
 }
 
 /// Model A (`RedMotionCrossFusion`, mlp-dec) hyper-parameters.
@@ -83,10 +102,45 @@ pub struct ModelAConfig {
     /// ([`crate::RedMotionA::forward`]) never drops.
     #[serde(default = "default_dropout")]
     pub dropout: f64,
+    /// Barlow Twins off-diagonal weight λ (5e-3).
+    #[serde(default = "default_bt_lambda")]
+    pub bt_lambda: f32,
+    /// red-mae: fraction of the token positions masked in each view (0.6).
+    #[serde(default = "default_mae_mask_ratio")]
+    pub mae_mask_ratio: f64,
+    /// red-mae: reconstruction sequence length = RED tokens + seed embeddings (1200).
+    #[serde(default = "default_mae_tokens")]
+    pub mae_tokens: usize,
+    /// red-mae: block-local reconstruction layers (3).
+    #[serde(default = "default_mae_layers")]
+    pub mae_layers: usize,
+    /// red-mae: reconstruction FFN width (512).
+    #[serde(default = "default_mae_ffn")]
+    pub mae_ffn: usize,
 }
 
 fn default_dropout() -> f64 {
     0.1
+}
+
+fn default_bt_lambda() -> f32 {
+    5e-3
+}
+
+fn default_mae_mask_ratio() -> f64 {
+    0.6
+}
+
+fn default_mae_tokens() -> usize {
+    1200
+}
+
+fn default_mae_layers() -> usize {
+    3
+}
+
+fn default_mae_ffn() -> usize {
+    512
 }
 
 fn default_geglu_dropout() -> f64 {
@@ -126,7 +180,23 @@ impl ModelAConfig {
             learned_feats: 16,
             legacy_inverted_red_mask: false,
             dropout: default_dropout(),
+            bt_lambda: default_bt_lambda(),
+            mae_mask_ratio: default_mae_mask_ratio(),
+            mae_tokens: default_mae_tokens(),
+            mae_layers: default_mae_layers(),
+            mae_ffn: default_mae_ffn(),
         }
+    }
+
+    /// The paper configuration carrying the pre-training head of `method` (mean-ag,
+    /// learned-ag, env-traj, red-mae; spec section 3 gives the projector widths).
+    pub fn paper_a_pretrain(projector: Projector) -> Self {
+        let mut c = Self::paper_a();
+        c.projector = projector;
+        if projector == Projector::TrajEnv {
+            c.projector_hidden = 1024;
+        }
+        c
     }
 
     /// A tiny configuration for fast tests.
@@ -161,6 +231,11 @@ impl ModelAConfig {
             learned_feats: 4,
             legacy_inverted_red_mask: false,
             dropout: default_dropout(),
+            bt_lambda: default_bt_lambda(),
+            mae_mask_ratio: default_mae_mask_ratio(),
+            mae_tokens: 64,
+            mae_layers: 1,
+            mae_ffn: 64,
         }
     }
 
@@ -200,6 +275,14 @@ impl ModelAConfig {
         }
         if !(0.0..1.0).contains(&self.dropout) {
             return bad("dropout must be in [0, 1)");
+        }
+        if self.projector == Projector::RedMae {
+            if self.mae_tokens <= self.red_tokens {
+                return bad("mae_tokens must exceed red_tokens");
+            }
+            if !(0.0..1.0).contains(&self.mae_mask_ratio) {
+                return bad("mae_mask_ratio must be in [0, 1)");
+            }
         }
         Ok(())
     }
@@ -356,7 +439,8 @@ impl ModelBConfig {
     }
 }
 
-/// Either variant's configuration, as a TOML document `variant = "a" | "b"` plus the fields.
+/// A network's configuration, as a TOML document `variant = "a" | "b" | "baseline"` plus the
+/// fields.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "variant", rename_all = "lowercase")]
 pub enum ModelConfig {
@@ -364,18 +448,27 @@ pub enum ModelConfig {
     A(ModelAConfig),
     /// Model B.
     B(ModelBConfig),
+    /// The RedMotion baseline (no RED decoder; the paper's comparison model of Table 1).
+    Baseline(crate::baseline::BaselineConfig),
 }
 
 impl ModelConfig {
-    /// A named preset: `paper-a`, `tra-dec-b`, `small-a`, `small-b`.
+    /// A named preset: `paper-a`, `tra-dec-b`, `small-a`, `small-b`, `paper-baseline`,
+    /// `small-baseline`.
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper-a" => Ok(Self::A(ModelAConfig::paper_a())),
             "small-a" => Ok(Self::A(ModelAConfig::small_a())),
             "tra-dec-b" => Ok(Self::B(ModelBConfig::tra_dec_b())),
             "small-b" => Ok(Self::B(ModelBConfig::small_b())),
+            "paper-baseline" => Ok(Self::Baseline(
+                crate::baseline::BaselineConfig::paper_baseline(),
+            )),
+            "small-baseline" => Ok(Self::Baseline(
+                crate::baseline::BaselineConfig::small_baseline(),
+            )),
             other => Err(ModelError::Config(format!(
-                "unknown preset `{other}` (paper-a, tra-dec-b, small-a, small-b)"
+                "unknown preset `{other}` (paper-a, tra-dec-b, small-a, small-b, paper-baseline, small-baseline)"
             ))),
         }
     }
@@ -383,11 +476,17 @@ impl ModelConfig {
     /// Parse TOML.
     pub fn from_toml(text: &str) -> Result<Self> {
         let c: Self = toml::from_str(text).map_err(|e| ModelError::Config(e.to_string()))?;
-        match &c {
-            Self::A(a) => a.validate()?,
-            Self::B(b) => b.validate()?,
-        }
+        c.validate()?;
         Ok(c)
+    }
+
+    /// Check the configuration of whichever network it is.
+    pub fn validate(&self) -> Result<()> {
+        match self {
+            Self::A(a) => a.validate(),
+            Self::B(b) => b.validate(),
+            Self::Baseline(c) => c.validate(),
+        }
     }
 
     /// Serialise to TOML.

@@ -6,6 +6,7 @@
 //! Device-agnostic: every forward takes tensors created on a [`burn::tensor::Device`] chosen at
 //! run time (`Device::flex()` on CPU; `.autodiff()` for gradients).
 
+pub mod baseline;
 pub mod bench;
 pub mod config;
 pub mod device;
@@ -19,6 +20,8 @@ pub mod model_b;
 pub mod mpa;
 mod nn;
 mod parallel;
+pub mod pretrain;
+pub mod pretrain_baselines;
 pub mod store;
 mod weights;
 

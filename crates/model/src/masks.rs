@@ -6,8 +6,13 @@ use burn::tensor::{Device, Tensor};
 
 use crate::nn::{HptrMask, host};
 
-/// The fill value `local-attention` uses for masked logits (`-torch.finfo(float32).max`).
-pub const LOCAL_MASK_VALUE: f32 = -f32::MAX;
+/// The fill value of masked local-attention logits. The reference (`local-attention`) uses
+/// `-torch.finfo(float32).max`, which rounds to `-inf` in bf16 and f16 and turns a window whose
+/// keys are all blocked into 0/0 = NaN there. -65504 (f16's largest finite magnitude) is finite
+/// in f16, bf16 and f32 and gives the same attention as the reference's value in f32: blocked
+/// logits are exactly this value (see [`LocalMask`]), so a fully blocked window is uniform with
+/// either fill, and `exp(-65504 - max)` is 0 in every dtype wherever a real key exists.
+pub const LOCAL_MASK_VALUE: f32 = -65504.0;
 
 /// A local-attention mask in `masked_fill` form: logits become `logits * keep + bias`, so blocked
 /// logits are exactly [`LOCAL_MASK_VALUE`] and receive no gradient (as with PyTorch's `masked_fill`).

@@ -23,8 +23,17 @@ pub(crate) struct LocalLayer {
 }
 
 impl LocalLayer {
+    /// One layer of width `d`, window `window`, FFN width `ffn`.
+    pub(crate) fn new(d: usize, window: usize, ffn: usize, device: &Device) -> Self {
+        Self {
+            attention: BlockLocalAttn::new(d, window, device),
+            attention_norm: Norm::new(d, 1e-5, device),
+            feed_forward: PostNormFfn::new(d, ffn, device),
+        }
+    }
+
     /// x: [B, N, D], mask: [B, W, 1, 3w] -> [B, N, D]; `drop` on both sublayer outputs.
-    fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>, drop: Dropout) -> Tensor<3> {
+    pub(crate) fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>, drop: Dropout) -> Tensor<3> {
         let a = self.attention.forward(x.clone(), mask);
         let x = self.attention_norm.forward(x + drop.apply(a));
         self.feed_forward.forward(x, drop)
@@ -161,8 +170,10 @@ impl Named for ProjectorHead {
 pub struct PretrainHeads {
     /// `learn_reduction_feats`: Linear(D -> 16) per RED token (learned-ag).
     learn_reduction_feats: Lin,
-    /// `projection_head` (absent for [`Projector::None`]).
+    /// `projection_head` (absent for [`Projector::None`] and [`Projector::RedMae`]).
     pub projection_head: Option<ProjectorHead>,
+    /// red-mae reconstruction decoder (only for [`Projector::RedMae`]).
+    pub(crate) mae: Option<crate::pretrain::MaeDecoder>,
 }
 
 impl Named for PretrainHeads {
@@ -171,6 +182,9 @@ impl Named for PretrainHeads {
             .visit_named(&join(prefix, "learn_reduction_feats"), v);
         if let Some(p) = &mut self.projection_head {
             p.visit_named(&join(prefix, "projection_head"), v);
+        }
+        if let Some(m) = &mut self.mae {
+            m.visit_named(prefix, v);
         }
     }
 }
@@ -255,6 +269,8 @@ pub struct ABatch {
     pub local_mask: LocalMask<4>,
     /// [B, 1, 1, N] RED cross-attention key bias.
     pub red_bias: Tensor<4>,
+    /// [B, N] 1 for real tokens, 0 for padding.
+    pub env_valid: Tensor<2>,
     /// [B, T] ego token types.
     pub ego_idx: Tensor<2, Int>,
     /// [B, T, 2] ego positions / max_dist.
@@ -316,6 +332,7 @@ impl ABatch {
                 .map(|t| t.clone().narrow(0, start, len)),
             local_mask: self.local_mask.rows(start, len),
             red_bias: self.red_bias.clone().narrow(0, start, len),
+            env_valid: self.env_valid.clone().narrow(0, start, len),
             ego_idx: self.ego_idx.clone().narrow(0, start, len),
             ego_pos: self.ego_pos.clone().narrow(0, start, len),
             ego_time: self.ego_time.clone().narrow(0, start, len),
@@ -394,6 +411,14 @@ impl ModelAInputs {
                 .map(|v| host(pos(v), [b, n, 2], device)),
             local_mask: masks::block_local_mask(&self.env_mask, b, n, config.window, device),
             red_bias: masks::key_bias(&blocked, b, n, f32::NEG_INFINITY, device),
+            env_valid: host(
+                self.env_mask
+                    .iter()
+                    .map(|&m| if m { 1.0 } else { 0.0 })
+                    .collect(),
+                [b, n],
+                device,
+            ),
             ego_idx: host_int(idx(&self.ego_idx), [b, t], device),
             ego_pos: host(pos(&self.ego_pos), [b, t, 2], device),
             ego_time: host(time, [b, t, 1], device),
@@ -410,19 +435,16 @@ impl RedMotionA {
         let c = config;
         let layer = |heads, ffn| PostNormLayer::new(d, heads, ffn, device);
         let proj_in = match c.projector {
-            Projector::None => 0,
+            Projector::None | Projector::RedMae => 0,
             Projector::MeanVar => 2 * c.red_tokens,
             Projector::Learned => c.learned_feats * c.red_tokens,
+            Projector::TrajEnv => 2 * d,
         };
         Ok(Self {
             env_embedding: Emb::new(11, 4, device),
             env_to_dim: Lin::new(6, d, true, device),
             env_layers: (0..c.env_layers)
-                .map(|_| LocalLayer {
-                    attention: BlockLocalAttn::new(d, c.window, device),
-                    attention_norm: Norm::new(d, 1e-5, device),
-                    feed_forward: PostNormFfn::new(d, c.env_ffn, device),
-                })
+                .map(|_| LocalLayer::new(d, c.window, c.env_ffn, device))
                 .collect(),
             red_semantic: Emb::new(c.red_tokens, d - c.red_pos_dim, device),
             red_pos: Emb::new(c.red_tokens, c.red_pos_dim, device),
@@ -456,6 +478,8 @@ impl RedMotionA {
                 learn_reduction_feats: Lin::new(d, c.learned_feats, true, device),
                 projection_head: (proj_in > 0)
                     .then(|| ProjectorHead::new(proj_in, c.projector_hidden, c.z_dim, device)),
+                mae: (c.projector == Projector::RedMae)
+                    .then(|| crate::pretrain::MaeDecoder::new(c, device)),
             },
             config: config.clone(),
         })
@@ -466,8 +490,8 @@ impl RedMotionA {
         &self.config
     }
 
-    /// Parameters without the pre-training projector (`learn_reduction_feats` included, as in
-    /// the reference count 9,181,338 for K = 6, H = 80).
+    /// Parameters without the pre-training projector or reconstruction decoder
+    /// (`learn_reduction_feats` included, as in the reference count 9,181,338 for K = 6, H = 80).
     pub fn num_params_core(&self) -> usize {
         self.num_params()
             - self
@@ -475,6 +499,17 @@ impl RedMotionA {
                 .projection_head
                 .as_ref()
                 .map_or(0, |p| p.num_params())
+            - self.pretrain.mae.as_ref().map_or(0, |m| m.num_params())
+    }
+
+    /// Visit the parameters of the local transformer (token embedding, input linear and the
+    /// block-local layers), e.g. to inspect their gradients.
+    pub fn visit_local_encoder<V: burn::module::ModuleVisitor>(&self, v: &mut V) {
+        self.env_embedding.visit(v);
+        self.env_to_dim.visit(v);
+        for l in &self.env_layers {
+            l.visit(v);
+        }
     }
 
     /// Local transformer ("road env encoder").
@@ -488,13 +523,24 @@ impl RedMotionA {
         self.encode_env_with(idx, pos, mask, Dropout::default())
     }
 
-    fn encode_env_with(
+    pub(crate) fn encode_env_with(
         &self,
         idx: Tensor<2, Int>,
         pos: Tensor<3>,
         mask: &LocalMask<4>,
         drop: Dropout,
     ) -> (Tensor<3>, Tensor<3>) {
+        let x0 = self.embed_tokens(idx, pos);
+        let mut x = x0.clone();
+        for l in &self.env_layers {
+            x = l.forward(x, mask, drop);
+        }
+        (x0, x)
+    }
+
+    /// Input embeddings of the environment tokens (the 6 -> D linear of type embedding and
+    /// position). idx: [B, N], pos: [B, N, 2] -> [B, N, D]
+    pub(crate) fn embed_tokens(&self, idx: Tensor<2, Int>, pos: Tensor<3>) -> Tensor<3> {
         // padding_idx = last row: used in the forward, never receives a gradient.
         let w = self.env_embedding.table();
         let [rows, cols] = w.dims();
@@ -506,12 +552,7 @@ impl RedMotionA {
             0,
         );
         let e = burn::tensor::module::embedding(table, idx);
-        let x0 = self.env_to_dim.forward(Tensor::cat(vec![e, pos], 2));
-        let mut x = x0.clone();
-        for l in &self.env_layers {
-            x = l.forward(x, mask, drop);
-        }
-        (x0, x)
+        self.env_to_dim.forward(Tensor::cat(vec![e, pos], 2))
     }
 
     /// Parallel (RED) decoder. local: [B, N, D], key bias [B, 1, 1, N] -> RED tokens [B, R, D]
@@ -519,7 +560,12 @@ impl RedMotionA {
         self.red_decode_with(local, red_bias, Dropout::default())
     }
 
-    fn red_decode_with(&self, local: Tensor<3>, red_bias: Tensor<4>, drop: Dropout) -> Tensor<3> {
+    pub(crate) fn red_decode_with(
+        &self,
+        local: Tensor<3>,
+        red_bias: Tensor<4>,
+        drop: Dropout,
+    ) -> Tensor<3> {
         let b = local.dims()[0];
         let legacy = self.config.legacy_inverted_red_mask;
         let q = Tensor::cat(vec![self.red_semantic.table(), self.red_pos.table()], 1);
@@ -541,7 +587,7 @@ impl RedMotionA {
         self.encode_traj_with(idx, pos, time, Dropout::default())
     }
 
-    fn encode_traj_with(
+    pub(crate) fn encode_traj_with(
         &self,
         idx: Tensor<2, Int>,
         pos: Tensor<3>,
@@ -679,7 +725,19 @@ impl RedMotionA {
                 let w = f.dims()[2];
                 Ok(f.reshape([b, r * w]))
             }
-            Projector::None => Err(ModelError::Config("no projector configured".into())),
+            Projector::TrajEnv => Ok(token_mean_var(red)),
+            Projector::None | Projector::RedMae => {
+                Err(ModelError::Config("no projector configured".into()))
+            }
         }
     }
+}
+
+/// Concatenated mean and unbiased variance over the token axis.
+/// x: [B, T, D] -> [B, 2D]
+pub(crate) fn token_mean_var(x: Tensor<3>) -> Tensor<2> {
+    let [b, _, d] = x.dims();
+    let mean = x.clone().mean_dim(1).reshape([b, d]);
+    let var = x.var(1).reshape([b, d]);
+    Tensor::cat(vec![mean, var], 1)
 }

@@ -2,7 +2,8 @@
 //!
 //! Shapes use `B` = batch rows, `L`/`N` = tokens, `D` = model width (128), `H` = heads,
 //! `W` = number of attention windows. All attention masks are precomputed additive biases
-//! (0 = attend, `-f32::MAX` = blocked the way `local-attention` fills, `-inf` = blocked the way
+//! (0 = attend, [`crate::masks::LOCAL_MASK_VALUE`] = blocked in local attention (finite in every
+//! float dtype; the reference fills `-f32::MAX`), `-inf` = blocked the way
 //! PyTorch / HPTR fill), built on the host from plain boolean masks by [`crate::masks`].
 
 use burn::module::{Module, Param};

@@ -53,12 +53,11 @@ impl Lcg {
     }
 }
 
-/// Padding tokens at the end of row 1. Fewer than two windows (window 4 in `small_a`), so every
-/// query block still sees a real key among its 3·window look-around keys. With a block whose keys
-/// are all padding, bf16 and f16 give NaN: the local-attention fill `masks::LOCAL_MASK_VALUE`
-/// (`-f32::MAX`) rounds to `-inf` in both dtypes, so a fully masked row's softmax is 0/0, where
-/// f32 keeps it finite (uniform weights).
-const PADDING: usize = 6;
+/// Padding tokens at the end of row 1: more than two windows (window 4 in `small_a`), so some
+/// query blocks see only padding among their 3·window look-around keys. Those stay finite in
+/// bf16 and f16 because the local-attention fill `masks::LOCAL_MASK_VALUE` is finite in both
+/// (the reference's `-f32::MAX` rounds to `-inf` there and gave NaN).
+const PADDING: usize = 20;
 
 /// A synthetic batch as plain arrays: B = 4 rows of 64 tokens (the last [`PADDING`] of row 1
 /// padding), 11 history steps, positions in metres within `max_dist`.

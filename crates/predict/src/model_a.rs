@@ -3,11 +3,13 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use burn::tensor::Tensor;
 use burn::tensor::activation::softmax;
 use features::a::example::ExampleArrays;
 use features::a::sample::{AOptions, ASample, a_samples};
 use features::a::tokens::TokenOptions;
 use features::a::vectorize::TargetSelection;
+use model::baseline::BaselineModel;
 use model::{Device, ModelAInputs, RedMotionA};
 use scene::Scenario;
 
@@ -24,7 +26,7 @@ use crate::targets::Target;
 /// baseline instead, and counted in [`ModelAPredictor::fallbacks`], so that a submission always
 /// covers every requested object.
 pub struct ModelAPredictor {
-    model: RedMotionA,
+    model: ANetwork,
     tokens: TokenOptions,
     batch_size: usize,
     device: Device,
@@ -32,12 +34,66 @@ pub struct ModelAPredictor {
     fallbacks: AtomicUsize,
 }
 
+/// A network that reads variant-A inputs: RedMotion A or the RedMotion baseline.
+#[derive(Debug)]
+// One value per predictor, so the size difference of the variants costs nothing.
+#[allow(clippy::large_enum_variant)]
+pub enum ANetwork {
+    /// `RedMotionCrossFusion`.
+    RedMotion(RedMotionA),
+    /// The baseline (`TransformerMotionPredictor`).
+    Baseline(BaselineModel),
+}
+
+impl ANetwork {
+    /// Horizon H in 10 Hz steps.
+    fn horizon(&self) -> usize {
+        match self {
+            ANetwork::RedMotion(m) => m.config().horizon,
+            ANetwork::Baseline(m) => m.config().horizon,
+        }
+    }
+
+    /// Steps between predicted points (1 for 3-point prediction, upsampled separately).
+    fn subsampling(&self) -> usize {
+        match self {
+            ANetwork::RedMotion(m) if m.config().pred_3_points => 1,
+            ANetwork::RedMotion(m) => m.config().subsampling,
+            ANetwork::Baseline(m) => m.config().subsampling,
+        }
+    }
+
+    /// x -> (conf_logits [B, K], traj [B, K, P, 2])
+    fn forward(&self, x: &ModelAInputs, device: &Device) -> Result<(Tensor<2>, Tensor<4>)> {
+        Ok(match self {
+            ANetwork::RedMotion(m) => {
+                let out = m.forward(&x.to_batch(m.config(), device)?);
+                (out.conf_logits, out.traj)
+            }
+            ANetwork::Baseline(m) => {
+                let out = m.forward(&m.to_batch(x, device)?);
+                (out.conf_logits, out.traj)
+            }
+        })
+    }
+}
+
 impl ModelAPredictor {
     /// A predictor running `model` with the token options it was trained with (the stream
     /// truncates to the nearest `max_len` tokens; so does the predictor), `batch_size` samples
     /// per forward.
     pub fn new(model: RedMotionA, tokens: TokenOptions, batch_size: usize, device: Device) -> Self {
-        let horizon = model.config().horizon;
+        Self::with_network(ANetwork::RedMotion(model), tokens, batch_size, device)
+    }
+
+    /// As [`Self::new`] for either network reading variant-A inputs.
+    pub fn with_network(
+        model: ANetwork,
+        tokens: TokenOptions,
+        batch_size: usize,
+        device: Device,
+    ) -> Self {
+        let horizon = model.horizon();
         Self {
             model,
             tokens: TokenOptions {
@@ -55,7 +111,7 @@ impl ModelAPredictor {
     }
 
     /// The network.
-    pub fn model(&self) -> &RedMotionA {
+    pub fn model(&self) -> &ANetwork {
         &self.model
     }
 
@@ -121,13 +177,11 @@ impl ModelAPredictor {
     /// Forward of one chunk of samples -> per sample its modes (world frame, sorted by
     /// decreasing confidence).
     fn forward(&self, samples: &[&ASample]) -> Result<Vec<Vec<Mode>>> {
-        let c = self.model.config();
-        let batch = self.inputs(samples).to_batch(c, &self.device)?;
-        let out = self.model.forward(&batch);
-        let [b, k, p, _] = out.traj.dims();
-        let conf = model::to_vec(softmax(out.conf_logits, 1));
-        let traj = model::to_vec(out.traj);
-        let r = if c.pred_3_points { 1 } else { c.subsampling };
+        let (logits, traj) = self.model.forward(&self.inputs(samples), &self.device)?;
+        let [b, k, p, _] = traj.dims();
+        let conf = model::to_vec(softmax(logits, 1));
+        let traj = model::to_vec(traj);
+        let (r, horizon) = (self.model.subsampling(), self.model.horizon());
         (0..b)
             .map(|row| {
                 let frame = samples[row].stage1.frame;
@@ -145,7 +199,7 @@ impl ModelAPredictor {
                             .collect();
                         Mode {
                             confidence: conf[row * k + m],
-                            xy: upsample(origin, &world, r, c.horizon),
+                            xy: upsample(origin, &world, r, horizon),
                         }
                     })
                     .collect();

@@ -61,6 +61,7 @@ fn bench_preset(c: &mut Criterion, name: &str, batch: usize) {
                 n,
                 &mut optim,
                 &b,
+                train::config::Objective::Motion,
                 1e-4,
                 config.optimizer.grad_clip_norm,
                 &device,

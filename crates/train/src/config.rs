@@ -2,7 +2,8 @@
 //! `paper-a`, `tra-dec-b`, `demo-small` and `key=value` overrides. A run saves its final
 //! configuration as `RUN/config.toml`, so the folder alone reproduces it.
 
-use model::{ModelAConfig, ModelBConfig, ModelConfig};
+use model::baseline::{BaselineConfig, BaselinePretrain};
+use model::{ModelAConfig, ModelBConfig, ModelConfig, Projector};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, TrainError};
@@ -98,6 +99,33 @@ pub struct DataConfig {
     pub cache_in_memory: bool,
     /// Drop a final incomplete batch.
     pub drop_last: bool,
+    /// Train on the deterministic subset of this fraction of the training scenes
+    /// ([`features::subset::in_scene_subset`]; the paper's label-efficiency protocol uses
+    /// 0.125). Validation always uses all of its scenes.
+    #[serde(default = "full_fraction")]
+    pub train_fraction: f64,
+    /// Add the Road Barlow Twins view B to every batch (positions rotated by U(±10°) about the
+    /// target, then shifted by U(±1 m); drawn per sample from the run seed and the epoch).
+    /// Pre-training needs it.
+    #[serde(default)]
+    pub rbt_view: bool,
+}
+
+fn full_fraction() -> f64 {
+    1.0
+}
+
+/// What the run optimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// Motion prediction (MotionCNN NLL for A, HPTR NLL for B).
+    #[default]
+    Motion,
+    /// Self-supervised pre-training of model A with the objective of its pre-training head
+    /// (`model.projector`: mean-var = mean-ag, learned = learned-ag, traj-env = env-traj,
+    /// red-mae); no future trajectory is used.
+    Pretrain,
 }
 
 /// When to stop.
@@ -185,10 +213,72 @@ pub struct TrainConfig {
     pub validation: ValidationConfig,
     /// Checkpoints and logging.
     pub checkpoint: CheckpointConfig,
+    /// What is optimised (motion prediction or pre-training).
+    #[serde(default)]
+    pub objective: Objective,
+    /// Initialise a new run from these pre-trained weights (a run folder: its best, else last
+    /// checkpoint; a checkpoint folder; or a safetensors file): every tensor except the motion
+    /// head (`motion_head.*`), as the reference's non-strict fine-tuning load.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 /// Names accepted by [`TrainConfig::preset`].
-pub const PRESETS: [&str; 3] = ["paper-a", "tra-dec-b", "demo-small"];
+pub const PRESETS: [&str; 9] = [
+    "paper-a",
+    "tra-dec-b",
+    "paper-baseline",
+    "demo-small",
+    "pretrain-mean-ag",
+    "pretrain-learned-ag",
+    "pretrain-env-traj",
+    "pretrain-red-mae",
+    "finetune-a",
+];
+
+/// The pre-training methods of model A by their paper names, and the head each needs.
+pub const PRETRAIN_METHODS: [(&str, Projector); 4] = [
+    ("mean-ag", Projector::MeanVar),
+    ("learned-ag", Projector::Learned),
+    ("env-traj", Projector::TrajEnv),
+    ("red-mae", Projector::RedMae),
+];
+
+/// The baseline's comparison methods by their configuration names.
+pub const BASELINE_PRETRAIN_METHODS: [(&str, BaselinePretrain); 3] = [
+    ("pretram", BaselinePretrain::PreTraM),
+    ("traj-mae", BaselinePretrain::TrajMae),
+    ("graph-dino", BaselinePretrain::GraphDino),
+];
+
+/// A comparison method of the baseline by name (pretram, traj-mae, graph-dino).
+pub fn baseline_pretrain_method(name: &str) -> Result<BaselinePretrain> {
+    BASELINE_PRETRAIN_METHODS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, p)| *p)
+        .ok_or_else(|| {
+            TrainError::Config(format!(
+                "unknown baseline pre-training method `{name}` (expected one of {})",
+                BASELINE_PRETRAIN_METHODS.map(|(n, _)| n).join(", ")
+            ))
+        })
+}
+
+/// The pre-training head of a method named as in the paper (mean-ag, learned-ag, env-traj,
+/// red-mae).
+pub fn pretrain_method(name: &str) -> Result<Projector> {
+    PRETRAIN_METHODS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, p)| *p)
+        .ok_or_else(|| {
+            TrainError::Config(format!(
+                "unknown pre-training method `{name}` (expected one of {})",
+                PRETRAIN_METHODS.map(|(n, _)| n).join(", ")
+            ))
+        })
+}
 
 impl TrainConfig {
     /// Variant A as in the paper: full model (K = 6, H = 80), AdamW lr 1e-4, weight decay
@@ -224,6 +314,8 @@ impl TrainConfig {
                 targets: Targets::TracksToPredict,
                 cache_in_memory: false,
                 drop_last: true,
+                train_fraction: 1.0,
+                rbt_view: false,
             },
             limits: LimitsConfig {
                 epochs: Some(190),
@@ -240,7 +332,52 @@ impl TrainConfig {
                 every_steps: 500,
                 log_every_steps: 10,
             },
+            objective: Objective::Motion,
+            init_from: None,
         }
+    }
+
+    /// This configuration turned into pre-training with `method`'s head (spec section 3): the
+    /// model gets the head (the paper's widths when the model is the paper's), batches get the
+    /// RBT view B, the best checkpoint is the lowest validation pre-training loss.
+    pub fn into_pretraining(mut self, method: Projector) -> Result<Self> {
+        let ModelConfig::A(m) = &mut self.model else {
+            return Err(TrainError::Config(
+                "pre-training exists for model A only (the reference has none for B)".into(),
+            ));
+        };
+        if method == Projector::None {
+            return Err(TrainError::Config("pre-training needs a method".into()));
+        }
+        if *m == ModelAConfig::paper_a() {
+            *m = ModelAConfig::paper_a_pretrain(method);
+        } else {
+            m.projector = method;
+        }
+        self.objective = Objective::Pretrain;
+        self.data.rbt_view = true;
+        self.validation.metric = SelectMetric::ValLoss;
+        self.preset = format!("{}+pretrain-{}", self.preset, method.method_name());
+        Ok(self)
+    }
+
+    /// Paper pre-training with `method`: 100 % of the training samples, 4 h budget
+    /// (the paper: 4 h on 4 A100), lr 1e-4, batch 32.
+    pub fn paper_pretrain(method: Projector) -> Result<Self> {
+        let mut c = Self::paper_a().into_pretraining(method)?;
+        c.limits.max_minutes = Some(240.0);
+        c.preset = format!("pretrain-{}", method.method_name());
+        Ok(c)
+    }
+
+    /// Paper fine-tuning: model A on 12.5 % of the training scenes, 8 h budget; start it
+    /// with `init_from` set to a pre-training run.
+    pub fn finetune_a() -> Self {
+        let mut c = Self::paper_a();
+        c.preset = "finetune-a".into();
+        c.data.train_fraction = 0.125;
+        c.limits.max_minutes = Some(480.0);
+        c
     }
 
     /// Variant B (tra-dec): AdamW lr 2e-4, StepLR ×0.5 every 20 epochs, clipping by norm 0.5,
@@ -320,6 +457,8 @@ impl TrainConfig {
                 targets: Targets::AllValidNow,
                 cache_in_memory: true,
                 drop_last: true,
+                train_fraction: 1.0,
+                rbt_view: false,
             },
             limits: LimitsConfig {
                 epochs: None,
@@ -336,6 +475,8 @@ impl TrainConfig {
                 every_steps: 250,
                 log_every_steps: 10,
             },
+            objective: Objective::Motion,
+            init_from: None,
         }
     }
 
@@ -345,6 +486,11 @@ impl TrainConfig {
             "paper-a" => Ok(Self::paper_a()),
             "tra-dec-b" => Ok(Self::tra_dec_b()),
             "demo-small" => Ok(Self::demo_small()),
+            "finetune-a" => Ok(Self::finetune_a()),
+            "paper-baseline" => Ok(Self::paper_baseline()),
+            other if other.starts_with("pretrain-") => {
+                Self::paper_pretrain(pretrain_method(&other["pretrain-".len()..])?)
+            }
             other => Err(TrainError::Config(format!(
                 "unknown preset `{other}` (expected one of {})",
                 PRESETS.join(", ")
@@ -420,10 +566,7 @@ impl TrainConfig {
     /// Check ranges and the model configuration.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(TrainError::Config(m));
-        match &self.model {
-            ModelConfig::A(a) => a.validate()?,
-            ModelConfig::B(b) => b.validate()?,
-        }
+        self.model.validate()?;
         let o = &self.optimizer;
         if !(o.lr.is_finite() && o.lr > 0.0) {
             return bad(format!("optimizer.lr must be > 0, got {}", o.lr));
@@ -452,6 +595,33 @@ impl TrainConfig {
         if self.data.lane_sampling_rate == 0 {
             return bad("data.lane_sampling_rate must be > 0".into());
         }
+        let f = self.data.train_fraction;
+        if !(f > 0.0 && f <= 1.0) {
+            return bad(format!("data.train_fraction must lie in (0, 1], got {f}"));
+        }
+        if self.objective == Objective::Pretrain {
+            match &self.model {
+                ModelConfig::A(a) if a.projector != Projector::None => {}
+                ModelConfig::A(_) => {
+                    return bad("objective = \"pretrain\" needs model.projector = \"mean-var\", \"learned\", \"traj-env\" or \"red-mae\"".into());
+                }
+                ModelConfig::Baseline(c) if c.pretrain != BaselinePretrain::None => {}
+                ModelConfig::Baseline(_) => {
+                    return bad("objective = \"pretrain\" needs model.pretrain = \"pretram\", \"traj-mae\" or \"graph-dino\" for the baseline".into());
+                }
+                ModelConfig::B(_) => {
+                    return bad(
+                        "pre-training exists for model A only (the reference has none for B)"
+                            .into(),
+                    );
+                }
+            }
+            if !self.data.rbt_view {
+                return bad(
+                    "objective = \"pretrain\" needs data.rbt_view = true (the second view)".into(),
+                );
+            }
+        }
         let l = &self.limits;
         if l.epochs.is_none() && l.max_steps.is_none() && l.max_minutes.is_none() {
             return bad(
@@ -469,12 +639,42 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// `"a"` or `"b"`.
+    /// `"a"`, `"b"` or `"baseline"`.
     pub fn variant(&self) -> &'static str {
         match self.model {
             ModelConfig::A(_) => "a",
             ModelConfig::B(_) => "b",
+            ModelConfig::Baseline(_) => "baseline",
         }
+    }
+
+    /// The RedMotion baseline of the paper (d = 192, 10,067,850 parameters for H = 80) with the
+    /// training settings of `paper-a`.
+    pub fn paper_baseline() -> Self {
+        let mut c = Self::paper_a();
+        c.preset = "paper-baseline".into();
+        c.model = ModelConfig::Baseline(BaselineConfig::paper_baseline());
+        c
+    }
+
+    /// This baseline configuration turned into pre-training with one of the paper's comparison
+    /// methods (PreTraM, Traj-MAE, GraphDINO); batches get the second view (PreTraM's MCL and
+    /// GraphDINO compare two views; Traj-MAE ignores it).
+    pub fn into_baseline_pretraining(mut self, method: BaselinePretrain) -> Result<Self> {
+        let ModelConfig::Baseline(m) = &mut self.model else {
+            return Err(TrainError::Config(
+                "PreTraM, Traj-MAE and GraphDINO pre-train the baseline model".into(),
+            ));
+        };
+        if method == BaselinePretrain::None {
+            return Err(TrainError::Config("pre-training needs a method".into()));
+        }
+        m.pretrain = method;
+        self.objective = Objective::Pretrain;
+        self.data.rbt_view = true;
+        self.validation.metric = SelectMetric::ValLoss;
+        self.preset = format!("{}+pretrain-{}", self.preset, method.method_name());
+        Ok(self)
     }
 }
 

@@ -6,12 +6,14 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use features::a::augment::{RbtParams, RbtRanges};
 use features::a::example::{ExampleArrays, FUTURE_STEPS, HISTORY_STEPS};
-use features::a::sample::{AOptions, a_samples};
+use features::a::sample::{AOptions, a_samples, stable_hash};
 use features::a::tokens::TokenOptions;
 use features::a::vectorize::TargetSelection;
 use features::rng::Rng;
 use features::stream::{ABatch, ABatchStream, StreamConfig};
+pub use features::subset::in_scene_subset;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -222,6 +224,38 @@ pub fn batch_of_rows(rows: &[&ARow]) -> ABatch {
     }
 }
 
+/// Add the Road Barlow Twins view B (spec section 3) to a batch: per sample a rotation
+/// U(±10°) about the target then a shift U(±1 m), drawn from (`seed`, `epoch`, scene, agent), on
+/// the positions of the real tokens; padding stays at its position. Validation (epoch 0,
+/// fixed seed) always sees the same views; training draws new ones every epoch.
+/// b.env_pos: [B, L, 2] -> b.env_pos_b: [B, L, 2]
+pub fn add_view_b(b: &mut ABatch, seed: u64, epoch: u64) {
+    let l = b.max_len;
+    let mut out = b.env_pos.clone();
+    for i in 0..b.size {
+        let mut rng = Rng::derive(
+            seed,
+            &[
+                epoch,
+                stable_hash(&b.scenario_id[i]),
+                b.object_id[i] as u64,
+                0x7b7,
+            ],
+        );
+        let p = RbtParams::draw(&mut rng, &RbtRanges::default());
+        let real: Vec<usize> = (0..l).filter(|&t| b.env_mask[i * l + t]).collect();
+        let pos: Vec<[f32; 2]> = real
+            .iter()
+            .map(|&t| [b.env_pos[(i * l + t) * 2], b.env_pos[(i * l + t) * 2 + 1]])
+            .collect();
+        for (&t, q) in real.iter().zip(p.apply(&pos)) {
+            out[(i * l + t) * 2] = q[0];
+            out[(i * l + t) * 2 + 1] = q[1];
+        }
+    }
+    b.env_pos_b = Some(out);
+}
+
 /// The batch sequence of one data source.
 pub(crate) struct Loader {
     source: DataSource,
@@ -232,6 +266,8 @@ pub(crate) struct Loader {
     cache: Option<Arc<Vec<ARow>>>,
     /// Samples left out (no model-A embedding for the target type, or no future).
     pub(crate) skipped: usize,
+    /// The epoch being read (seeds the RBT view B).
+    epoch: u64,
     state: EpochState,
 }
 
@@ -284,6 +320,19 @@ impl Loader {
             }
             DataSource::Rows(rows) => Some(rows.clone()),
         };
+        let fraction = if training { cfg.train_fraction } else { 1.0 };
+        let cache = cache.map(|rows| {
+            if fraction >= 1.0 {
+                rows
+            } else {
+                Arc::new(
+                    rows.iter()
+                        .filter(|r| in_scene_subset(&r.scenario_id, fraction))
+                        .cloned()
+                        .collect(),
+                )
+            }
+        });
         if let Some(rows) = &cache {
             if rows.is_empty() {
                 return Err(TrainError::Data(
@@ -305,6 +354,7 @@ impl Loader {
             training,
             cache,
             skipped,
+            epoch: 0,
             state: EpochState::Idle,
         })
     }
@@ -343,6 +393,11 @@ impl Loader {
         sc.threads = self.cfg.threads;
         sc.drop_last = self.training && self.cfg.drop_last;
         sc.options = a_options(&self.cfg);
+        sc.scene_fraction = if self.training {
+            self.cfg.train_fraction
+        } else {
+            1.0
+        };
         Ok(ABatchStream::new(sc)?)
     }
 
@@ -366,6 +421,7 @@ impl Loader {
 
     /// Start `epoch` and skip its first `skip` batches.
     pub(crate) fn start_epoch(&mut self, epoch: u64, skip: u64) -> Result<()> {
+        self.epoch = epoch;
         let use_memory = self.cache.is_some() || (self.cfg.cache_in_memory && epoch > 0);
         if use_memory {
             if self.cache.is_none() {
@@ -397,8 +453,19 @@ impl Loader {
         Ok(())
     }
 
-    /// The next batch of the current epoch, or `None` at its end.
+    /// The next batch of the current epoch, or `None` at its end (with the RBT view B when
+    /// `data.rbt_view`).
     pub(crate) fn next_batch(&mut self) -> Option<Result<ABatch>> {
+        let mut b = self.next_plain_batch()?;
+        if self.cfg.rbt_view
+            && let Ok(b) = &mut b
+        {
+            add_view_b(b, self.seed, self.epoch);
+        }
+        Some(b)
+    }
+
+    fn next_plain_batch(&mut self) -> Option<Result<ABatch>> {
         let bs = self.cfg.batch_size;
         let drop_last = self.training && self.cfg.drop_last;
         match &mut self.state {

@@ -6,10 +6,11 @@ use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
 use features::stream::ABatch;
 use features::stream::BBatch;
+use model::baseline::BaselineModel;
 use model::model_a::AOutput;
 use model::{ModelAConfig, ModelAInputs, ModelConfig, RedMotionA, RedMotionB};
 
-use crate::config::OptimizerConfig;
+use crate::config::{Objective, OptimizerConfig};
 use crate::error::{Result, TrainError};
 
 /// A network under training.
@@ -21,6 +22,8 @@ pub enum Net {
     A(RedMotionA),
     /// Variant B.
     B(RedMotionB),
+    /// The RedMotion baseline (trained on variant-A batches).
+    Baseline(BaselineModel),
 }
 
 /// A batch of either variant.
@@ -50,6 +53,7 @@ impl Net {
         match config {
             ModelConfig::A(c) => Ok(Net::A(renumber(RedMotionA::new(c, device)?))),
             ModelConfig::B(c) => Ok(Net::B(renumber(RedMotionB::new(c, device)?))),
+            ModelConfig::Baseline(c) => Ok(Net::Baseline(renumber(BaselineModel::new(c, device)?))),
         }
     }
 
@@ -58,6 +62,9 @@ impl Net {
         match config {
             ModelConfig::A(c) => Ok(Net::A(renumber(RedMotionA::load(c, path, device)?))),
             ModelConfig::B(c) => Ok(Net::B(renumber(RedMotionB::load(c, path, device)?))),
+            ModelConfig::Baseline(c) => Ok(Net::Baseline(renumber(BaselineModel::load(
+                c, path, device,
+            )?))),
         }
     }
 
@@ -66,8 +73,19 @@ impl Net {
         match self {
             Net::A(m) => m.save(path)?,
             Net::B(m) => m.save(path)?,
+            Net::Baseline(m) => m.save(path)?,
         }
         Ok(())
+    }
+
+    /// Apply the method state of a pre-training step after the optimiser step (GraphDINO's
+    /// teacher and centre; nothing for the others).
+    pub(crate) fn after_step(self, state: Option<Tensor<1>>) -> Self {
+        match self {
+            Net::A(m) => Net::A(m.after_step(state)),
+            Net::Baseline(m) => Net::Baseline(m.after_step(state)),
+            other => other,
+        }
     }
 
     /// Number of trainable scalars.
@@ -75,6 +93,7 @@ impl Net {
         match self {
             Net::A(m) => m.num_params(),
             Net::B(m) => m.num_params(),
+            Net::Baseline(m) => m.num_params(),
         }
     }
 
@@ -83,6 +102,7 @@ impl Net {
         match self {
             Net::A(m) => Net::A(optim.step(lr, m, grads)),
             Net::B(m) => Net::B(optim.step(lr, m, grads)),
+            Net::Baseline(m) => Net::Baseline(optim.step(lr, m, grads)),
         }
     }
 
@@ -97,6 +117,11 @@ impl Net {
                 (gp, norm)
             }
             Net::B(m) => {
+                let mut gp = GradientsParams::from_grads(grads, m);
+                let norm = clip_global_norm(m, &mut gp, clip);
+                (gp, norm)
+            }
+            Net::Baseline(m) => {
                 let mut gp = GradientsParams::from_grads(grads, m);
                 let norm = clip_global_norm(m, &mut gp, clip);
                 (gp, norm)
@@ -188,13 +213,35 @@ pub fn train_step(
     net: Net,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
+    objective: Objective,
     lr: f64,
     clip: Option<f32>,
     device: &Device,
 ) -> Result<(Net, f32, f64)> {
-    let loss = match (&net, batch) {
-        (Net::A(m), Batch::A(b)) => a_forward_loss(m, b, device, true)?.1.mean(),
-        (Net::B(m), Batch::B(b)) => crate::variant_b::b_forward_loss(m, b, device, true)?.1.loss,
+    let (loss, state) = match (&net, batch, objective) {
+        (Net::A(m), Batch::A(b), Objective::Motion) => {
+            (a_forward_loss(m, b, device, true)?.1.mean(), None)
+        }
+        (Net::A(m), Batch::A(b), Objective::Pretrain) => {
+            let p = a_pretrain_loss(m, b, device, true)?;
+            (p.loss, p.state)
+        }
+        (Net::B(m), Batch::B(b), Objective::Motion) => (
+            crate::variant_b::b_forward_loss(m, b, device, true)?.1.loss,
+            None,
+        ),
+        (Net::Baseline(m), Batch::A(b), Objective::Motion) => {
+            (baseline_forward_loss(m, b, device, true)?.2.mean(), None)
+        }
+        (Net::Baseline(m), Batch::A(b), Objective::Pretrain) => {
+            let p = baseline_pretrain_loss(m, b, device, true)?;
+            (p.loss, p.state)
+        }
+        (Net::B(_), _, Objective::Pretrain) => {
+            return Err(TrainError::Config(
+                "pre-training exists for model A only".into(),
+            ));
+        }
         _ => return Err(TrainError::Data("a batch of the other variant".into())),
     };
     let loss_v = model::to_vec(loss.clone())
@@ -205,10 +252,60 @@ pub fn train_step(
         return Ok((net, loss_v, f64::NAN));
     }
     let (grads, norm) = net.gradients(loss, clip);
-    Ok((net.step(optim, lr, grads), loss_v, norm))
+    Ok((net.step(optim, lr, grads).after_step(state), loss_v, norm))
 }
 
-/// Model-A inputs of a batch (no RBT view).
+/// Forward the baseline on a variant-A batch and its MotionCNN NLL per sample (spec 4A).
+/// -> (conf_logits [B, K], traj [B, K, P, 2], nll [B])
+pub fn baseline_forward_loss(
+    m: &BaselineModel,
+    b: &ABatch,
+    device: &Device,
+    training: bool,
+) -> Result<(Tensor<2>, Tensor<4>, Tensor<1>)> {
+    let c = m.config();
+    let x = m.to_batch(&a_inputs(b), device)?;
+    let out = if training {
+        m.forward_train(&x)
+    } else {
+        m.forward(&x)
+    };
+    let (g, a) = targets_at(b, &pred_steps(c.subsampling, c.horizon, false))?;
+    let p = a.len() / b.size;
+    let gt = Tensor::<3>::from_data(TensorData::new(g, [b.size, p, 2]), device);
+    let av = Tensor::<2>::from_data(TensorData::new(a, [b.size, p]), device);
+    let nll = model::loss::motion_cnn_nll(gt, out.traj.clone(), out.conf_logits.clone(), av);
+    Ok((out.conf_logits, out.traj, nll))
+}
+
+/// The pre-training loss of the baseline (PreTraM, Traj-MAE, GraphDINO).
+pub fn baseline_pretrain_loss(
+    m: &BaselineModel,
+    b: &ABatch,
+    device: &Device,
+    training: bool,
+) -> Result<model::pretrain::PretrainLoss> {
+    let x = m.to_batch(&a_inputs(b), device)?;
+    Ok(m.pretrain_loss(&x, training)?)
+}
+
+/// The pre-training loss of model A on a batch that carries the RBT view B.
+pub fn a_pretrain_loss(
+    m: &RedMotionA,
+    b: &ABatch,
+    device: &Device,
+    training: bool,
+) -> Result<model::pretrain::PretrainLoss> {
+    if b.env_pos_b.is_none() {
+        return Err(TrainError::Data(
+            "pre-training batches need the RBT view B (data.rbt_view = true)".into(),
+        ));
+    }
+    let x = a_inputs(b).to_batch(m.config(), device)?;
+    Ok(m.pretrain_loss(&x, training)?)
+}
+
+/// Model-A inputs of a batch (with its RBT view B when the batch has one).
 pub fn a_inputs(b: &ABatch) -> ModelAInputs {
     ModelAInputs {
         batch: b.size,
@@ -216,8 +313,9 @@ pub fn a_inputs(b: &ABatch) -> ModelAInputs {
         env_idx: b.env_idx.clone(),
         env_pos: b.env_pos.clone(),
         env_mask: b.env_mask.clone(),
-        env_idx_b: None,
-        env_pos_b: None,
+        // view B keeps the token types of view A
+        env_idx_b: b.env_pos_b.as_ref().map(|_| b.env_idx.clone()),
+        env_pos_b: b.env_pos_b.clone(),
         ego_idx: b.ego_idx.clone(),
         ego_pos: b.ego_pos.clone(),
     }
@@ -225,18 +323,27 @@ pub fn a_inputs(b: &ABatch) -> ModelAInputs {
 
 /// The 0-based future steps model A predicts: `r-1, 2r-1, … < H`, or 29, 49, 79.
 pub fn a_pred_steps(c: &ModelAConfig) -> Vec<usize> {
-    if c.pred_3_points {
+    pred_steps(c.subsampling, c.horizon, c.pred_3_points)
+}
+
+/// The predicted future steps of a horizon `h` with subsampling `r` (or 29, 49, 79).
+pub fn pred_steps(r: usize, h: usize, three_points: bool) -> Vec<usize> {
+    if three_points {
         vec![29, 49, 79]
     } else {
-        let r = c.subsampling.max(1);
-        (r - 1..c.horizon).step_by(r).collect()
+        let r = r.max(1);
+        (r - 1..h).step_by(r).collect()
     }
 }
 
 /// Ground truth and availability at the predicted steps.
 /// b: batch -> ([B, P, 2], [B, P]) with P = predicted points
 pub fn a_targets(b: &ABatch, c: &ModelAConfig) -> Result<(Vec<f32>, Vec<f32>)> {
-    let steps = a_pred_steps(c);
+    targets_at(b, &a_pred_steps(c))
+}
+
+/// Ground truth and availability of a batch at `steps`. -> ([B, P, 2], [B, P])
+pub fn targets_at(b: &ABatch, steps: &[usize]) -> Result<(Vec<f32>, Vec<f32>)> {
     let t_gt = b.gt_future_avail.len() / b.size.max(1);
     if steps.last().is_some_and(|&s| s >= t_gt) {
         return Err(TrainError::Data(format!(
@@ -247,7 +354,7 @@ pub fn a_targets(b: &ABatch, c: &ModelAConfig) -> Result<(Vec<f32>, Vec<f32>)> {
     let mut g = Vec::with_capacity(b.size * steps.len() * 2);
     let mut a = Vec::with_capacity(b.size * steps.len());
     for i in 0..b.size {
-        for &s in &steps {
+        for &s in steps {
             g.push(b.gt_future[(i * t_gt + s) * 2]);
             g.push(b.gt_future[(i * t_gt + s) * 2 + 1]);
             a.push(b.gt_future_avail[i * t_gt + s] as f32);

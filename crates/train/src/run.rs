@@ -101,7 +101,7 @@ pub(crate) enum AnyLoader {
 }
 
 impl AnyLoader {
-    fn new(
+    pub(crate) fn new(
         source: &DataSource,
         cfg: &crate::config::DataConfig,
         seed: u64,
@@ -273,7 +273,13 @@ impl Trainer<'_> {
         };
         self.val_step = Some(self.st.step);
         let t = Instant::now();
-        let Some(m) = validate(net, loader, self.config.validation.max_batches)? else {
+        let Some(m) = validate(
+            net,
+            loader,
+            self.config.validation.max_batches,
+            self.config.objective,
+        )?
+        else {
             return Ok(());
         };
         let metric = self.config.validation.metric;
@@ -293,7 +299,15 @@ impl Trainer<'_> {
             obj.insert("best".into(), improved.into());
         }
         self.log.write(line)?;
-        self.say(&format!(
+        if self.config.objective == crate::config::Objective::Pretrain {
+            self.say(&format!(
+                "step {:>6}  val pre-training loss {:.4}{}",
+                self.st.step,
+                m.val_loss,
+                if improved { "  * best" } else { "" }
+            ));
+        } else {
+            self.say(&format!(
             "step {:>6}  val loss {:.3}  minADE {:.3} m  minFDE {:.3} m  (10 Hz minADE {:.3} m, constant velocity {:.3} m, ratio {:.2}){}",
             self.st.step,
             m.val_loss,
@@ -304,6 +318,7 @@ impl Trainer<'_> {
             m.ratio_to_cv.unwrap_or(f64::NAN),
             if improved { "  * best" } else { "" }
         ));
+        }
         self.st.last_val = Some(m);
         if improved {
             self.st.best = Some(BestMetric {
@@ -389,7 +404,14 @@ pub fn run(
         }
         std::fs::create_dir_all(out).map_err(|e| TrainError::io(out, e))?;
         device.seed(config.seed);
-        let net = Net::new(&config.model, &device)?;
+        let mut net = Net::new(&config.model, &device)?;
+        if let Some(from) = &config.init_from {
+            let (n, report) = crate::load::init_from(net, &config.model, from, &device)?;
+            net = n;
+            if opts.verbose {
+                eprintln!("{report}");
+            }
+        }
         let st = CheckpointState {
             format: STATE_FORMAT,
             variant: config.variant().into(),
@@ -433,6 +455,7 @@ pub fn run(
             // evaluation follows the reference rule: the scenes' tracks to predict
             let mut dc = config.data.clone();
             dc.targets = crate::config::Targets::TracksToPredict;
+            dc.train_fraction = 1.0;
             Some(AnyLoader::new(v, &dc, config.seed, false, b)?)
         }
         None => None,
@@ -507,8 +530,15 @@ pub fn run(
             let ts = Instant::now();
             device.seed(step_seed(config.seed, t.st.step));
             let lr = t.st.scheduler.lr();
-            let (next, loss_v, grad_norm) =
-                train_step(net, &mut t.optim, &batch, lr, clip, &device)?;
+            let (next, loss_v, grad_norm) = train_step(
+                net,
+                &mut t.optim,
+                &batch,
+                config.objective,
+                lr,
+                clip,
+                &device,
+            )?;
             net = next;
             if !loss_v.is_finite() {
                 t.log.write(serde_json::json!({

@@ -4,27 +4,49 @@
 use burn::module::Module;
 use features::stream::ABatch;
 use metrics::l5kit::l5kit_metrics;
-use model::RedMotionA;
 use serde::{Deserialize, Serialize};
 
+use crate::config::{Objective, TrainConfig};
+use crate::data::DataSource;
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, Net, a_forward_loss, a_pred_steps};
+use crate::net::{
+    Batch, Net, a_forward_loss, a_pred_steps, a_pretrain_loss, baseline_forward_loss,
+    baseline_pretrain_loss, pred_steps,
+};
 use crate::run::AnyLoader;
 
-/// Validation metrics (means over samples; distances in metres, agent frame).
+/// Validation metrics (means over samples; distances in metres, agent frame). A pre-training
+/// run has only `val_loss` (its pre-training loss); its distances are NaN (`null` in JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ValMetrics {
     /// Mean loss.
     pub val_loss: f64,
     /// minADE over the K modes at the predicted points.
+    #[serde(with = "nan_as_null")]
     pub min_ade: f64,
     /// minFDE at the last predicted point.
+    #[serde(with = "nan_as_null")]
     pub min_fde: f64,
     /// minADE over all 10 Hz steps of the horizon, predictions linearly interpolated between
     /// the current position and the predicted points.
+    #[serde(with = "nan_as_null")]
     pub min_ade_10hz: f64,
     /// minFDE at the last horizon step (10 Hz).
+    #[serde(with = "nan_as_null")]
     pub min_fde_10hz: f64,
+    /// minADE over the first 3 s (10 Hz steps 0..30, interpolated as `min_ade_10hz`; the
+    /// paper's Table 1 averages the 3 s and 5 s values). Variant A with H >= 30 only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_ade_3s: Option<f64>,
+    /// minFDE at 3 s (step 29).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_fde_3s: Option<f64>,
+    /// minADE over the first 5 s (steps 0..50). Variant A with H >= 50 only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_ade_5s: Option<f64>,
+    /// minFDE at 5 s (step 49).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_fde_5s: Option<f64>,
     /// Constant-velocity baseline (last two history points) at the predicted points (variant
     /// A; the constant-velocity fields are absent for B).
     pub cv_min_ade: Option<f64>,
@@ -49,6 +71,23 @@ impl ValMetrics {
     }
 }
 
+/// NaN is written as `null` (JSON has no NaN) and read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() {
+            s.serialize_f64(*v)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}
+
 #[derive(Default)]
 struct Sums {
     loss: f64,
@@ -56,6 +95,10 @@ struct Sums {
     fde: f64,
     ade10: f64,
     fde10: f64,
+    ade3: f64,
+    fde3: f64,
+    ade5: f64,
+    fde5: f64,
     cv_ade: f64,
     cv_fde: f64,
     cv_ade10: f64,
@@ -63,16 +106,21 @@ struct Sums {
 }
 
 /// Evaluate `net` (in validation mode, no autodiff) on the loader's batches (at most
-/// `max_batches`, 0 = all).
+/// `max_batches`, 0 = all) for `objective`.
 pub(crate) fn validate(
     net: &Net,
     loader: &mut AnyLoader,
     max_batches: usize,
+    objective: Objective,
 ) -> Result<Option<ValMetrics>> {
     let device = model::cpu();
     let a_model = match net {
         Net::A(m) => Some(m.valid()),
-        Net::B(_) => None,
+        _ => None,
+    };
+    let base_model = match net {
+        Net::Baseline(m) => Some(m.valid()),
+        _ => None,
     };
     loader.start_epoch(0, 0)?;
     let mut s = Sums::default();
@@ -80,10 +128,46 @@ pub(crate) fn validate(
     while let Some(b) = loader.next_batch() {
         match (b?, net) {
             (Batch::A(b), _) => {
-                let m = a_model
-                    .as_ref()
-                    .ok_or_else(|| TrainError::Data("a batch of the other variant".into()))?;
-                eval_a_batch(m, &b, &device, &mut s)?;
+                if objective == Objective::Pretrain {
+                    // a fixed device seed: random masks are the same at every validation
+                    device.seed(0x5a1d ^ batches as u64);
+                    let p = match (&a_model, &base_model) {
+                        (Some(m), _) => a_pretrain_loss(m, &b, &device, false)?,
+                        (_, Some(m)) => baseline_pretrain_loss(m, &b, &device, false)?,
+                        _ => return Err(TrainError::Data("a batch of the other variant".into())),
+                    };
+                    s.loss += model::to_vec(p.loss)[0] as f64 * b.size as f64;
+                    s.n += b.size;
+                } else {
+                    let out = match (&a_model, &base_model) {
+                        (Some(m), _) => {
+                            let c = m.config();
+                            let (out, nll) = a_forward_loss(m, &b, &device, false)?;
+                            MotionOut {
+                                traj: model::to_vec(out.traj),
+                                logits: model::to_vec(out.conf_logits),
+                                nll: model::to_vec(nll),
+                                k: c.proposals,
+                                steps: a_pred_steps(c),
+                                horizon: c.horizon,
+                            }
+                        }
+                        (_, Some(m)) => {
+                            let c = m.config();
+                            let (logits, traj, nll) = baseline_forward_loss(m, &b, &device, false)?;
+                            MotionOut {
+                                traj: model::to_vec(traj),
+                                logits: model::to_vec(logits),
+                                nll: model::to_vec(nll),
+                                k: c.proposals,
+                                steps: pred_steps(c.subsampling, c.horizon, false),
+                                horizon: c.horizon,
+                            }
+                        }
+                        _ => return Err(TrainError::Data("a batch of the other variant".into())),
+                    };
+                    eval_a_batch(&out, &b, &mut s)?;
+                }
             }
             (Batch::B(b), Net::B(m)) => {
                 let (loss, ade, fde, n) = crate::variant_b::eval_b_batch(m, &b)?;
@@ -105,19 +189,64 @@ pub(crate) fn validate(
         return Ok(None);
     }
     let n = s.n as f64;
-    let cv = a_model.is_some();
+    if objective == Objective::Pretrain {
+        return Ok(Some(ValMetrics {
+            val_loss: s.loss / n,
+            min_ade: f64::NAN,
+            min_fde: f64::NAN,
+            min_ade_10hz: f64::NAN,
+            min_fde_10hz: f64::NAN,
+            min_ade_3s: None,
+            min_fde_3s: None,
+            min_ade_5s: None,
+            min_fde_5s: None,
+            cv_min_ade: None,
+            cv_min_fde: None,
+            cv_min_ade_10hz: None,
+            ratio_to_cv: None,
+            samples: s.n,
+        }));
+    }
+    let cv = a_model.is_some() || base_model.is_some();
+    let horizon = match net {
+        Net::A(m) => m.config().horizon,
+        Net::Baseline(m) => m.config().horizon,
+        Net::B(_) => 0,
+    };
+    let at = |sum: f64, steps: usize| (cv && horizon >= steps).then_some(sum / n);
     Ok(Some(ValMetrics {
         val_loss: s.loss / n,
         min_ade: s.ade / n,
         min_fde: s.fde / n,
         min_ade_10hz: s.ade10 / n,
         min_fde_10hz: s.fde10 / n,
+        min_ade_3s: at(s.ade3, 30),
+        min_fde_3s: at(s.fde3, 30),
+        min_ade_5s: at(s.ade5, 50),
+        min_fde_5s: at(s.fde5, 50),
         cv_min_ade: cv.then_some(s.cv_ade / n),
         cv_min_fde: cv.then_some(s.cv_fde / n),
         cv_min_ade_10hz: cv.then_some(s.cv_ade10 / n),
         ratio_to_cv: (cv && s.cv_ade10 > 0.0).then_some(s.ade10 / s.cv_ade10),
         samples: s.n,
     }))
+}
+
+/// Evaluate a network on a data source with the motion metrics of [`ValMetrics`] (the scenes'
+/// tracks to predict, all scenes, no shuffling), e.g. a held-out split after training.
+pub fn evaluate(
+    net: &Net,
+    config: &TrainConfig,
+    source: &DataSource,
+    max_batches: usize,
+) -> Result<Option<ValMetrics>> {
+    let mut dc = config.data.clone();
+    dc.targets = crate::config::Targets::TracksToPredict;
+    dc.train_fraction = 1.0;
+    dc.rbt_view = false;
+    let b = matches!(net, Net::B(_));
+    let mut loader = AnyLoader::new(source, &dc, config.seed, false, b)?;
+    validate(net, &mut loader, max_batches, Objective::Motion)
 }
 
 /// Linear interpolation of predicted points at `steps` (0-based future steps) to every step
@@ -166,14 +295,24 @@ pub fn constant_velocity(hist: &[[f64; 2]], horizon: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
-fn eval_a_batch(m: &RedMotionA, b: &ABatch, device: &model::Device, s: &mut Sums) -> Result<()> {
-    let c = m.config();
-    let (out, nll) = a_forward_loss(m, b, device, false)?;
-    let nll = model::to_vec(nll);
-    let traj = model::to_vec(out.traj);
-    let logits = model::to_vec(out.conf_logits);
-    let steps = a_pred_steps(c);
-    let (k, p, h) = (c.proposals, steps.len(), c.horizon);
+/// Motion outputs of a variant-A-style network on one batch, on the host.
+struct MotionOut {
+    /// [B, K, P, 2]
+    traj: Vec<f32>,
+    /// [B, K]
+    logits: Vec<f32>,
+    /// [B]
+    nll: Vec<f32>,
+    k: usize,
+    /// The P predicted future steps.
+    steps: Vec<usize>,
+    horizon: usize,
+}
+
+fn eval_a_batch(out: &MotionOut, b: &ABatch, s: &mut Sums) -> Result<()> {
+    let (nll, traj, logits) = (&out.nll, &out.traj, &out.logits);
+    let steps = &out.steps;
+    let (k, p, h) = (out.k, steps.len(), out.horizon);
     let t_gt = b.gt_future_avail.len() / b.size;
     let hist_len = b.ego_pos.len() / (2 * b.size);
     for i in 0..b.size {
@@ -209,11 +348,23 @@ fn eval_a_batch(m: &RedMotionA, b: &ABatch, device: &model::Device, s: &mut Sums
         let origin = hist[hist_len - 1];
         let up: Vec<Vec<[f64; 2]>> = modes
             .iter()
-            .map(|md| upsample(origin, &steps, md, h))
+            .map(|md| upsample(origin, steps, md, h))
             .collect();
         let gt_h: Vec<[f64; 2]> = (0..h).map(gt_at).collect();
         let av_h: Vec<f64> = (0..h).map(av_at).collect();
         let dense = l5kit_metrics(&gt_h, &up, &conf, &av_h, h)?;
+        // the paper's 3 s / 5 s horizons: prefixes of the 10 Hz paths (none without ground truth)
+        for (len, ade, fde) in [
+            (30usize, &mut s.ade3, &mut s.fde3),
+            (50, &mut s.ade5, &mut s.fde5),
+        ] {
+            if h >= len {
+                let pre: Vec<Vec<[f64; 2]>> = up.iter().map(|m| m[..len].to_vec()).collect();
+                let r = l5kit_metrics(&gt_h[..len], &pre, &conf, &av_h[..len], len)?;
+                *ade += r.min_ade;
+                *fde += r.min_fde;
+            }
+        }
         let cv = constant_velocity(&hist, h);
         let cv_p: Vec<[f64; 2]> = steps.iter().map(|&t| cv[t]).collect();
         let cv_points = l5kit_metrics(&gt_p, &[cv_p], &[1.0], &av_p, p)?;

@@ -63,6 +63,11 @@ impl BLoader {
         sc.epoch = epoch;
         sc.threads = self.cfg.threads;
         sc.drop_last = self.training && self.cfg.drop_last;
+        sc.scene_fraction = if self.training {
+            self.cfg.train_fraction
+        } else {
+            1.0
+        };
         self.stream = Some(BBatchStream::resume(
             sc,
             FeatPosition {

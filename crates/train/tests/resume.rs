@@ -199,7 +199,7 @@ fn killed_and_resumed_run_is_bit_identical() {
     for p in [reference.clone(), checkpoint_dir(&reference, LAST)] {
         match train::load_run_model(&p).unwrap() {
             LoadedModel::A { config, .. } => assert_eq!(ModelConfig::A(config), cfg.model),
-            LoadedModel::B { .. } => panic!("variant changed"),
+            other => panic!("variant changed: {:?}", other.model_config()),
         }
     }
     let weights = checkpoint_dir(&reference, LAST).join(MODEL_FILE);

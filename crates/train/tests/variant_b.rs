@@ -73,7 +73,7 @@ fn variant_b_trains_validates_and_resumes_exactly() {
     assert!(w(&straight) == w(&split), "resumed B weights differ");
     match train::load_run_model(&straight).unwrap() {
         LoadedModel::B { config, .. } => assert_eq!(ModelConfig::B(config), cfg.model),
-        LoadedModel::A { .. } => panic!("variant changed"),
+        other => panic!("variant changed: {:?}", other.model_config()),
     }
     for d in [world, straight, split] {
         let _ = std::fs::remove_dir_all(d);

@@ -6,8 +6,25 @@ use anyhow::{Context, Result, bail};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Preset (paper-a, tra-dec-b, demo-small) or a TOML file. With --resume the run's own
-    /// config.toml is used and this must be left out.
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Initialise the new run from a pre-training run (its best, else last checkpoint), a
+    /// checkpoint folder or a safetensors file: every weight except the motion head.
+    #[arg(long, value_name = "PRETRAINED_RUN")]
+    pub init_from: Option<PathBuf>,
+    /// Train on this deterministic fraction of the training scenes (the paper's
+    /// label-efficiency protocol: 0.125); validation keeps all its scenes.
+    #[arg(long, value_name = "F")]
+    pub train_fraction: Option<f64>,
+}
+
+/// What `train` and `pretrain` share: configuration, data, run folder, overrides, output.
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// Preset or a TOML file (train: paper-a, tra-dec-b, demo-small, finetune-a; pretrain:
+    /// pretrain-mean-ag, pretrain-learned-ag, pretrain-env-traj, pretrain-red-mae, or any
+    /// variant-A preset with --method). With --resume the run's own config.toml is used and
+    /// this must be left out.
     #[arg(long)]
     pub config: Option<String>,
     /// Training data: WOMD TFRecord shards (files, directories or globs).
@@ -49,6 +66,36 @@ fn shards(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let (init_from, fraction) = (args.init_from.clone(), args.train_fraction);
+    execute(&args.run, |mut c, resume| {
+        if resume && (init_from.is_some() || fraction.is_some()) {
+            bail!(
+                "--init-from and --train-fraction belong to a new run (the resumed run keeps its own)"
+            );
+        }
+        if let Some(p) = &init_from {
+            if !p.exists() {
+                bail!(
+                    "--init-from {}: no such run, checkpoint or file",
+                    p.display()
+                );
+            }
+            c.init_from = Some(p.clone());
+        }
+        if let Some(f) = fraction {
+            c.data.train_fraction = f;
+        }
+        c.validate()?;
+        Ok(c)
+    })
+}
+
+/// Run `train` or `pretrain`: resolve the configuration (a preset/file for a new run, the
+/// run's own for --resume), apply --set, then `adjust` (told whether this is a resume).
+pub fn execute(
+    args: &RunArgs,
+    adjust: impl FnOnce(train::TrainConfig, bool) -> Result<train::TrainConfig>,
+) -> Result<()> {
     let (out, config, resume) = match (&args.resume, &args.out) {
         (Some(run), None) => {
             if args.config.is_some() {
@@ -61,10 +108,12 @@ pub fn run(args: Args) -> Result<()> {
             (run.clone(), config, true)
         }
         (None, Some(out)) => {
-            let spec = args
-                .config
-                .as_deref()
-                .context("--config PRESET|FILE is required for a new run (presets: paper-a, tra-dec-b, demo-small)")?;
+            let spec = args.config.as_deref().with_context(|| {
+                format!(
+                    "--config PRESET|FILE is required for a new run (presets: {})",
+                    train::config::PRESETS.join(", ")
+                )
+            })?;
             (
                 out.clone(),
                 train::TrainConfig::from_name_or_file(spec)?,
@@ -76,7 +125,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         (None, None) => bail!("give --out RUN for a new run or --resume RUN to continue one"),
     };
-    let config = config.with_overrides(&args.sets)?;
+    let config = adjust(config.with_overrides(&args.sets)?, resume)?;
     let data = if args.data.is_empty() {
         if !resume {
             bail!("--data is required for a new run");
@@ -110,7 +159,9 @@ pub fn run(args: Args) -> Result<()> {
         "trained {} steps ({} samples, {:.1} samples/s) in {:.1} s; stopped by {:?}\n",
         s.steps_this_run, s.samples, s.samples_per_s, s.wall_s, s.stop
     );
-    if let Some(v) = &s.final_val {
+    if let Some(v) = s.final_val.as_ref().filter(|v| v.min_ade.is_nan()) {
+        text += &format!("validation: pre-training loss {:.4}\n", v.val_loss);
+    } else if let Some(v) = &s.final_val {
         text += &format!(
             "validation: loss {:.3}, minADE {:.3} m, minFDE {:.3} m",
             v.val_loss, v.min_ade, v.min_fde
