@@ -24,12 +24,31 @@ pub struct NetworkArgs {
     /// Samples per forward.
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
+    /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
+    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    #[arg(long)]
+    pub device: Option<model::device::DeviceSpec>,
 }
 
 impl NetworkArgs {
     /// The predictor of `--checkpoint` (see [`load_predictor`]).
     pub fn load(&self) -> Result<Box<dyn predict::Predictor>> {
-        load_predictor(&self.checkpoint, self.model.as_deref(), self.batch_size)
+        load_predictor(
+            &self.checkpoint,
+            self.model.as_deref(),
+            self.batch_size,
+            device_or_env(self.device)?,
+        )
+    }
+}
+
+/// `--device` when given, else [`model::device::DEVICE_ENV`], else the CPU.
+pub fn device_or_env(
+    device: Option<model::device::DeviceSpec>,
+) -> Result<model::device::DeviceSpec> {
+    match device {
+        Some(d) => Ok(d),
+        None => Ok(model::device::DeviceSpec::from_env()?),
     }
 }
 
@@ -39,7 +58,10 @@ pub fn load_predictor(
     path: &Path,
     preset: Option<&str>,
     batch_size: usize,
+    device: model::device::DeviceSpec,
 ) -> Result<Box<dyn predict::Predictor>> {
+    use burn::module::Module;
+    let dev = device.device();
     let config = match preset {
         Some(p) if Path::new(p).is_file() => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {p}"))?;
@@ -54,17 +76,17 @@ pub fn load_predictor(
     let tokens = run_token_options(path).unwrap_or_default();
     match loaded {
         train::LoadedModel::A { model, .. } => Ok(Box::new(predict::ModelAPredictor::new(
-            model,
+            model.to_device(&dev),
             tokens,
             batch_size,
-            model::cpu(),
+            dev,
         ))),
         train::LoadedModel::Baseline { model, .. } => {
             Ok(Box::new(predict::ModelAPredictor::with_network(
-                predict::model_a::ANetwork::Baseline(model),
+                predict::model_a::ANetwork::Baseline(model.to_device(&dev)),
                 tokens,
                 batch_size,
-                model::cpu(),
+                dev,
             )))
         }
         train::LoadedModel::B { .. } => bail!(

@@ -145,4 +145,51 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .failure();
     let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
     assert!(text.contains("train_fraction"), "{text}");
+
+    // a GPU this build does not include fails before any data is read; the CPU is explicit
+    let err = redmotion()
+        .args([
+            "train",
+            "--config",
+            "demo-small",
+            "--device",
+            "cuda:0",
+            "--data",
+        ])
+        .arg(&world)
+        .arg("--out")
+        .arg(dir.join("gpu"))
+        .assert()
+        .failure();
+    let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
+    assert!(
+        text.contains("cuda") && text.contains("cargo feature"),
+        "{text}"
+    );
+    assert!(!dir.join("gpu").exists());
+    let run = redmotion()
+        .args([
+            "pretrain",
+            "--config",
+            "demo-small",
+            "--method",
+            "red-mae",
+            "--device",
+            "cpu",
+        ])
+        .arg("--data")
+        .arg(&world)
+        .arg("--out")
+        .arg(dir.join("cpu"))
+        .args([
+            "--set",
+            "limits.max_steps=1",
+            "--set",
+            "model.mae_tokens=64",
+        ])
+        .args(SMALL)
+        .assert()
+        .success();
+    let s: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
+    assert_eq!(s["steps"], 1);
 }

@@ -371,6 +371,7 @@ fn run_opts(verbose: bool) -> RunOptions {
         resume: false,
         progress: verbose,
         verbose: false,
+        ..RunOptions::default()
     }
 }
 
@@ -523,7 +524,8 @@ fn run_replica(
             LoadedModel::B { model, .. } => Net::B(model),
             LoadedModel::Baseline { model, .. } => Net::Baseline(model),
         };
-    let m = train::validate::evaluate(&net, &finetune, &DataSource::Rows(test_rows.clone()), 0)
+    let held_out = DataSource::Rows(test_rows.clone());
+    let m = train::validate::evaluate(&net, &finetune, &held_out, 0, &model::cpu())
         .map_err(ExperimentError::train(ctx("evaluation")))?
         .ok_or_else(|| ExperimentError::Settings("no held-out sample".into()))?;
     let four = [m.min_ade_3s, m.min_ade_5s, m.min_fde_3s, m.min_fde_5s];

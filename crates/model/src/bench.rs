@@ -23,6 +23,9 @@ pub struct BenchConfig {
     pub runs: usize,
     /// Timed runs for 64 agents (they are slow on CPU).
     pub runs_large: usize,
+    /// Where to run (the CPU by default). Peak memory is the process's resident set, so it
+    /// covers host memory only on a GPU.
+    pub device: crate::device::DeviceSpec,
 }
 
 impl Default for BenchConfig {
@@ -33,6 +36,7 @@ impl Default for BenchConfig {
             warmup: 1,
             runs: 11,
             runs_large: 7,
+            device: crate::device::DeviceSpec::Cpu,
         }
     }
 }
@@ -331,7 +335,7 @@ fn measure(
 
 /// [`run`], calling `on_row` as soon as each configuration is measured (progress output).
 pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<BenchReport> {
-    let device = crate::cpu();
+    let device = cfg.device.device();
     let mut rows = Vec::new();
     for &variant in &cfg.variants {
         match variant {

@@ -31,6 +31,9 @@ pub struct RunOptions {
     pub progress: bool,
     /// Print validation results and the stop reason on stderr.
     pub verbose: bool,
+    /// The device to train and validate on (`cpu`, `cuda:N`, `vulkan:N`; GPU kinds need the
+    /// matching cargo feature of the `model` crate).
+    pub device: model::device::DeviceSpec,
 }
 
 impl Default for RunOptions {
@@ -39,6 +42,7 @@ impl Default for RunOptions {
             resume: false,
             progress: true,
             verbose: true,
+            device: model::device::DeviceSpec::Cpu,
         }
     }
 }
@@ -248,6 +252,8 @@ struct Trainer<'a> {
     best_written: bool,
     pb: ProgressBar,
     verbose: bool,
+    /// The device without autodiff (validation).
+    base: model::Device,
 }
 
 impl Trainer<'_> {
@@ -278,6 +284,7 @@ impl Trainer<'_> {
             loader,
             self.config.validation.max_batches,
             self.config.objective,
+            &self.base,
         )?
         else {
             return Ok(());
@@ -365,7 +372,8 @@ pub fn run(
     opts: &RunOptions,
 ) -> Result<TrainSummary> {
     config.validate()?;
-    let device = model::cpu().autodiff();
+    let base = opts.device.device();
+    let device = base.clone().autodiff();
     let last_dir = checkpoint_dir(out, LAST);
     let (mut net, optim, st) = if opts.resume {
         recover(out, LAST)?;
@@ -479,6 +487,7 @@ pub fn run(
         best_written: false,
         pb,
         verbose: opts.verbose,
+        base: base.clone(),
     };
     t.say(&format!(
         "training variant {} ({} parameters) into {}{}",

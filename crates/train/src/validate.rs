@@ -112,8 +112,8 @@ pub(crate) fn validate(
     loader: &mut AnyLoader,
     max_batches: usize,
     objective: Objective,
+    device: &model::Device,
 ) -> Result<Option<ValMetrics>> {
-    let device = model::cpu();
     let a_model = match net {
         Net::A(m) => Some(m.valid()),
         _ => None,
@@ -132,8 +132,8 @@ pub(crate) fn validate(
                     // a fixed device seed: random masks are the same at every validation
                     device.seed(0x5a1d ^ batches as u64);
                     let p = match (&a_model, &base_model) {
-                        (Some(m), _) => a_pretrain_loss(m, &b, &device, false)?,
-                        (_, Some(m)) => baseline_pretrain_loss(m, &b, &device, false)?,
+                        (Some(m), _) => a_pretrain_loss(m, &b, device, false)?,
+                        (_, Some(m)) => baseline_pretrain_loss(m, &b, device, false)?,
                         _ => return Err(TrainError::Data("a batch of the other variant".into())),
                     };
                     s.loss += model::to_vec(p.loss)[0] as f64 * b.size as f64;
@@ -142,7 +142,7 @@ pub(crate) fn validate(
                     let out = match (&a_model, &base_model) {
                         (Some(m), _) => {
                             let c = m.config();
-                            let (out, nll) = a_forward_loss(m, &b, &device, false)?;
+                            let (out, nll) = a_forward_loss(m, &b, device, false)?;
                             MotionOut {
                                 traj: model::to_vec(out.traj),
                                 logits: model::to_vec(out.conf_logits),
@@ -154,7 +154,7 @@ pub(crate) fn validate(
                         }
                         (_, Some(m)) => {
                             let c = m.config();
-                            let (logits, traj, nll) = baseline_forward_loss(m, &b, &device, false)?;
+                            let (logits, traj, nll) = baseline_forward_loss(m, &b, device, false)?;
                             MotionOut {
                                 traj: model::to_vec(traj),
                                 logits: model::to_vec(logits),
@@ -170,7 +170,7 @@ pub(crate) fn validate(
                 }
             }
             (Batch::B(b), Net::B(m)) => {
-                let (loss, ade, fde, n) = crate::variant_b::eval_b_batch(m, &b)?;
+                let (loss, ade, fde, n) = crate::variant_b::eval_b_batch(m, &b, device)?;
                 s.loss += loss;
                 s.ade += ade;
                 s.fde += fde;
@@ -233,12 +233,14 @@ pub(crate) fn validate(
 }
 
 /// Evaluate a network on a data source with the motion metrics of [`ValMetrics`] (the scenes'
-/// tracks to predict, all scenes, no shuffling), e.g. a held-out split after training.
+/// tracks to predict, all scenes, no shuffling), e.g. a held-out split after training; inputs
+/// are created on `device` (the network's device, without autodiff).
 pub fn evaluate(
     net: &Net,
     config: &TrainConfig,
     source: &DataSource,
     max_batches: usize,
+    device: &model::Device,
 ) -> Result<Option<ValMetrics>> {
     let mut dc = config.data.clone();
     dc.targets = crate::config::Targets::TracksToPredict;
@@ -246,7 +248,7 @@ pub fn evaluate(
     dc.rbt_view = false;
     let b = matches!(net, Net::B(_));
     let mut loader = AnyLoader::new(source, &dc, config.seed, false, b)?;
-    validate(net, &mut loader, max_batches, Objective::Motion)
+    validate(net, &mut loader, max_batches, Objective::Motion, device)
 }
 
 /// Linear interpolation of predicted points at `steps` (0-based future steps) to every step

@@ -150,10 +150,13 @@ pub fn b_forward_loss(
 }
 
 /// Validation sums of one batch: (loss·agents, Σ minADE, Σ minFDE, agents).
-pub(crate) fn eval_b_batch(m: &RedMotionB, b: &BBatch) -> Result<(f64, f64, f64, usize)> {
-    let device = model::cpu();
+pub(crate) fn eval_b_batch(
+    m: &RedMotionB,
+    b: &BBatch,
+    device: &model::Device,
+) -> Result<(f64, f64, f64, usize)> {
     let m = m.valid();
-    let (out, nll) = b_forward_loss(&m, b, &device, false)?;
+    let (out, nll) = b_forward_loss(&m, b, device, false)?;
     let [_, s, nt, k, h, _] = out.pred.dims();
     let pred = model::to_vec(out.pred);
     let logits = model::to_vec(out.conf_logits);

@@ -53,6 +53,7 @@ fn quiet(resume: bool) -> RunOptions {
         resume,
         progress: false,
         verbose: false,
+        ..RunOptions::default()
     }
 }
 

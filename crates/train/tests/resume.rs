@@ -58,6 +58,7 @@ fn quiet() -> RunOptions {
         resume: false,
         progress: false,
         verbose: false,
+        ..RunOptions::default()
     }
 }
 

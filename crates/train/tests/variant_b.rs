@@ -43,6 +43,7 @@ fn variant_b_trains_validates_and_resumes_exactly() {
         resume: false,
         progress: false,
         verbose: false,
+        ..RunOptions::default()
     };
     let straight = scratch("straight");
     let s = train::run(&cfg, &data, &straight, &quiet).unwrap();

@@ -1,4 +1,5 @@
-//! `redmotion bench`: inference latency of both networks on this machine's CPU.
+//! `redmotion bench`: inference latency of both networks on this machine's CPU (or a GPU with
+//! `--device`).
 
 use anyhow::Result;
 
@@ -16,6 +17,10 @@ pub struct Args {
     /// Timed runs for 64 or more agents.
     #[arg(long, default_value_t = 7)]
     pub runs_large: usize,
+    /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
+    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    #[arg(long)]
+    pub device: Option<model::device::DeviceSpec>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -29,10 +34,12 @@ pub fn run(args: Args) -> Result<()> {
         variants,
         runs: args.runs,
         runs_large: args.runs_large,
+        device: crate::predictors::device_or_env(args.device)?,
         ..Default::default()
     };
     eprintln!(
-        "benchmarking on {} threads (RAYON_NUM_THREADS to change)",
+        "benchmarking on {} ({} CPU threads; RAYON_NUM_THREADS to change)",
+        config.device,
         rayon::current_num_threads()
     );
     let report = model::bench::run_with(&config, |row| {

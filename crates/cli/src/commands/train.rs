@@ -48,6 +48,10 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
+    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    #[arg(long)]
+    pub device: Option<model::device::DeviceSpec>,
 }
 
 fn shards(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
@@ -149,6 +153,7 @@ pub fn execute(
         resume,
         progress: !args.no_progress,
         verbose: true,
+        device: crate::predictors::device_or_env(args.device)?,
     };
     let s = train::run(&config, &data, &out, &opts)?;
     if args.json {
