@@ -682,9 +682,10 @@ fn write_plot(path: &Path, s: &Settings, results: &[ReplicaResult]) -> Result<()
     }
     let opts = render::PlotOptions {
         title: Some(format!(
-            "fine-tuning on {} % of the scenes (mean of {} replicas)",
+            "fine-tuning on {} % of the scenes (mean of {} replica{})",
             s.fraction * 100.0,
-            s.replicas
+            s.replicas,
+            if s.replicas == 1 { "" } else { "s" }
         )),
         x_label: "fine-tuning step".into(),
         y_label: "validation minADE, 10 Hz (m)".into(),

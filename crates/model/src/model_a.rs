@@ -84,7 +84,8 @@ pub struct ProjectorHead {
 }
 
 impl ProjectorHead {
-    fn new(d_in: usize, hidden: usize, z: usize, device: &Device) -> Self {
+    /// Linear(d_in, hidden) -> BatchNorm1d(hidden) -> ReLU -> Linear(hidden, z).
+    pub(crate) fn new(d_in: usize, hidden: usize, z: usize, device: &Device) -> Self {
         Self {
             l1: Lin::new(d_in, hidden, true, device),
             bn_g: constant([hidden], 1.0, device),

@@ -26,7 +26,8 @@ pub struct PretrainLoss {
     /// Named components for logging (each [1]).
     pub parts: Vec<(&'static str, Tensor<1>)>,
     /// Method-specific state handed to the model's `after_step` after the optimiser step
-    /// (GraphDINO: the new centre [K]); `None` for the others.
+    /// (GraphDINO: the batch mean of the teacher outputs, [D], that the centre moves towards);
+    /// `None` for the others.
     pub state: Option<Tensor<1>>,
 }
 

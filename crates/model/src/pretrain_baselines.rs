@@ -14,83 +14,28 @@
 //!   momentum 0.9. [`BaselineModel::after_step`] applies both moving averages.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
-use burn::tensor::activation::{relu, softmax};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Bool, Device, Distribution, Int, Tensor, TensorData};
 
 use crate::baseline::{
     BaselineConfig, BaselineModel, BaselinePretrain, EnvEncoder, run_layers, view, visit_layers,
 };
 use crate::error::{ModelError, Result};
-use crate::model_a::{ABatch, LocalLayer};
-use crate::nn::{Dropout, Lin, constant, host};
+use crate::model_a::{ABatch, LocalLayer, ProjectorHead};
+use crate::nn::{Dropout, host};
 use crate::pretrain::PretrainLoss;
-use crate::weights::{Layout, Named, ParamVisitor, join};
+use crate::weights::{Named, ParamVisitor, join};
 
 /// The pad token type that Traj-MAE writes into masked positions.
 const PAD_TYPE: i64 = 10;
-
-/// Linear → BatchNorm1d → ReLU → Linear (reference keys `0`, `1`, `3`). BatchNorm always uses
-/// the batch statistics (biased variance, eps 1e-5); its running statistics are kept only so
-/// that checkpoints carry the reference keys (nothing downstream reads them).
-#[derive(Module, Debug)]
-pub(crate) struct BnProjector {
-    l1: Lin,
-    bn_g: Param<Tensor<1>>,
-    bn_b: Param<Tensor<1>>,
-    #[module(skip)]
-    running_mean: Vec<f32>,
-    #[module(skip)]
-    running_var: Vec<f32>,
-    #[module(skip)]
-    num_batches_tracked: i64,
-    l2: Lin,
-}
-
-impl BnProjector {
-    fn new(d_in: usize, hidden: usize, z: usize, device: &Device) -> Self {
-        Self {
-            l1: Lin::new(d_in, hidden, true, device),
-            bn_g: constant([hidden], 1.0, device),
-            bn_b: constant([hidden], 0.0, device),
-            running_mean: vec![0.0; hidden],
-            running_var: vec![1.0; hidden],
-            num_batches_tracked: 0,
-            l2: Lin::new(hidden, z, true, device),
-        }
-    }
-
-    /// y: [N, d_in] -> z: [N, z]
-    fn forward(&self, y: Tensor<2>) -> Tensor<2> {
-        let h = self.l1.forward(y);
-        let (var, mean) = h.clone().var_mean_bias(0);
-        let h = (h - mean) / var.add_scalar(1e-5).sqrt();
-        let h = h * self.bn_g.val().unsqueeze_dim(0) + self.bn_b.val().unsqueeze_dim(0);
-        self.l2.forward(relu(h))
-    }
-}
-
-impl Named for BnProjector {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        self.l1.visit_named(&join(prefix, "0"), v);
-        v.param(&join(prefix, "1.weight"), &mut self.bn_g, Layout::Plain);
-        v.param(&join(prefix, "1.bias"), &mut self.bn_b, Layout::Plain);
-        let n = self.running_mean.len();
-        let rm = join(prefix, "1.running_mean");
-        v.buffer(&rm, &[n], &mut self.running_mean);
-        v.buffer(&join(prefix, "1.running_var"), &[n], &mut self.running_var);
-        let nbt = join(prefix, "1.num_batches_tracked");
-        v.int_scalar(&nbt, &mut self.num_batches_tracked);
-        self.l2.visit_named(&join(prefix, "3"), v);
-    }
-}
 
 /// The pre-training heads of one method (empty for [`BaselinePretrain::None`]).
 #[derive(Module, Debug)]
 pub(crate) struct BaselineHeads {
     /// PreTraM `env_projector`.
-    env_projector: Option<BnProjector>,
+    env_projector: Option<ProjectorHead>,
     /// PreTraM `traj_projector`.
-    traj_projector: Option<BnProjector>,
+    traj_projector: Option<ProjectorHead>,
     /// Traj-MAE `traj_mae_decoder.layers` (empty unless Traj-MAE).
     traj_mae_decoder: Vec<LocalLayer>,
     /// GraphDINO `graph_dino_env_teacher`: never receives gradients (outputs detached).
@@ -114,7 +59,7 @@ impl ModuleMapper for FreshCopy {
 
 impl BaselineHeads {
     pub(crate) fn new(c: &BaselineConfig, encoder: &EnvEncoder, device: &Device) -> Self {
-        let proj = || BnProjector::new(c.dim, c.projector_hidden, c.z_dim, device);
+        let proj = || ProjectorHead::new(c.dim, c.projector_hidden, c.z_dim, device);
         let (pretram, mae, dino) = (
             c.pretrain == BaselinePretrain::PreTraM,
             c.pretrain == BaselinePretrain::TrajMae,
@@ -294,9 +239,9 @@ impl BaselineModel {
         let env_b = self.env_tokens(batch, true, drop)?;
         let traj_y = self.traj_tokens(batch, drop).mean_dim(1);
         let [b, _, d] = env_a.dims();
-        let z_a = env_p.forward(masked_mean(env_a, mask.clone()));
-        let z_b = env_p.forward(masked_mean(env_b, mask));
-        let z_t = traj_p.forward(traj_y.reshape([b, d]));
+        let z_a = env_p.forward_train(masked_mean(env_a, mask.clone()));
+        let z_b = env_p.forward_train(masked_mean(env_b, mask));
+        let z_t = traj_p.forward_train(traj_y.reshape([b, d]));
         let tau = self.config.pretram_temperature;
         let tmcl = info_nce(z_a.clone(), z_t, tau);
         let mcl = info_nce(z_a, z_b, tau);
