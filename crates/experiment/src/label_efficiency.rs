@@ -655,7 +655,7 @@ fn render_markdown(s: &Settings, samples: [usize; 3], summary: &[MethodSummary])
 
 fn write_plot(path: &Path, s: &Settings, results: &[ReplicaResult]) -> Result<()> {
     let mut series = Vec::new();
-    for m in &s.methods {
+    for (i, m) in s.methods.iter().enumerate() {
         let curves: Vec<&Vec<(f64, f64)>> = results
             .iter()
             .filter(|r| r.method == m.key())
@@ -675,10 +675,12 @@ fn write_plot(path: &Path, s: &Settings, results: &[ReplicaResult]) -> Result<()
                 (v.len() == curves.len()).then(|| (step, v.iter().sum::<f64>() / v.len() as f64))
             })
             .collect();
-        series.push(render::Series::new(
-            format!("{} {}", m.family(), m.name()),
-            points,
-        ));
+        // one colour per method: the palette, then darker shades of it
+        let palette = &render::color::SERIES;
+        let colour = palette[i % palette.len()].darker(0.45 * (i / palette.len()) as f64);
+        let mut line = render::Series::new(format!("{} {}", m.family(), m.name()), points);
+        line.colour = Some(colour);
+        series.push(line);
     }
     let opts = render::PlotOptions {
         title: Some(format!(
