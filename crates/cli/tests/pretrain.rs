@@ -7,6 +7,11 @@ fn redmotion() -> Command {
     Command::cargo_bin("redmotion").expect("binary built")
 }
 
+/// The standard error of a finished command.
+fn stderr(a: &assert_cmd::assert::Assert) -> String {
+    String::from_utf8(a.get_output().stderr.clone()).unwrap()
+}
+
 const SMALL: [&str; 12] = [
     "--set",
     "model.dim=32",
@@ -87,7 +92,7 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .args(SMALL)
         .assert()
         .success();
-    let err = String::from_utf8(run.get_output().stderr.clone()).unwrap();
+    let err = stderr(&run);
     assert!(
         err.contains("initialised from") && err.contains("tensors copied"),
         "{err}"
@@ -108,7 +113,7 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .arg(dir.join("x"))
         .assert()
         .failure();
-    let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
+    let text = stderr(&err);
     assert!(text.contains("--method"), "{text}");
     let err = redmotion()
         .args([
@@ -124,7 +129,7 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .arg(dir.join("y"))
         .assert()
         .failure();
-    let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
+    let text = stderr(&err);
     assert!(
         text.contains("mean-ag, learned-ag, env-traj, red-mae"),
         "{text}"
@@ -143,7 +148,7 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .arg(dir.join("z"))
         .assert()
         .failure();
-    let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
+    let text = stderr(&err);
     assert!(text.contains("train_fraction"), "{text}");
 
     // a GPU this build does not include fails before any data is read; the CPU is explicit
@@ -161,7 +166,7 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .arg(dir.join("gpu"))
         .assert()
         .failure();
-    let text = String::from_utf8(err.get_output().stderr.clone()).unwrap();
+    let text = stderr(&err);
     assert!(
         text.contains("cuda") && text.contains("cargo feature"),
         "{text}"

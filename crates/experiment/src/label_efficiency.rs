@@ -386,7 +386,7 @@ pub fn run(settings: &Settings, out: &Path, log: &mut dyn FnMut(&str)) -> Result
     let test_rows = rows(s, 200_000, s.test_scenes, Targets::TracksToPredict)?;
     let finetune_samples = train_rows
         .iter()
-        .filter(|r| features_subset(&r.scenario_id, s.fraction))
+        .filter(|r| train::data::in_scene_subset(&r.scenario_id, s.fraction))
         .count();
     if finetune_samples < s.base.data.batch_size {
         return Err(ExperimentError::Settings(format!(
@@ -457,10 +457,6 @@ pub fn run(settings: &Settings, out: &Path, log: &mut dyn FnMut(&str)) -> Result
     Ok(report)
 }
 
-fn features_subset(scenario_id: &str, fraction: f64) -> bool {
-    train::data::in_scene_subset(scenario_id, fraction)
-}
-
 fn read_result(path: &Path) -> Result<Option<ReplicaResult>> {
     if !path.is_file() {
         return Ok(None);
@@ -492,7 +488,8 @@ fn run_replica(
         train: DataSource::Rows(train_rows.clone()),
         val: Some(DataSource::Rows(val_rows.clone())),
     };
-    let mut finetune = method.finetune_base(s);
+    let base = method.finetune_base(s);
+    let mut finetune = base.clone();
     finetune.seed = seed;
     finetune.data.train_fraction = s.fraction;
     finetune.limits.max_steps = Some(s.finetune_steps);
@@ -500,7 +497,7 @@ fn run_replica(
     finetune.validation.every_steps = (s.finetune_steps / s.finetune_validations.max(1)).max(1);
     finetune.checkpoint.every_steps = finetune.validation.every_steps;
     let mut pretrain_val_loss = None;
-    if let Some(mut pre) = method.pretrain_config(&method.finetune_base(s))? {
+    if let Some(mut pre) = method.pretrain_config(&base)? {
         pre.seed = seed;
         pre.limits.max_steps = Some(s.pretrain_steps);
         pre.schedule.t_max = s.pretrain_steps;

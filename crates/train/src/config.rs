@@ -253,14 +253,24 @@ pub const BASELINE_PRETRAIN_METHODS: [(&str, BaselinePretrain); 3] = [
 
 /// A comparison method of the baseline by name (pretram, traj-mae, graph-dino).
 pub fn baseline_pretrain_method(name: &str) -> Result<BaselinePretrain> {
-    BASELINE_PRETRAIN_METHODS
+    lookup(
+        &BASELINE_PRETRAIN_METHODS,
+        name,
+        "baseline pre-training method",
+    )
+}
+
+/// The value named `name` in a (name, value) table, or an error listing the names.
+fn lookup<T: Copy>(table: &[(&str, T)], name: &str, what: &str) -> Result<T> {
+    table
         .iter()
         .find(|(n, _)| *n == name)
-        .map(|(_, p)| *p)
+        .map(|(_, v)| *v)
         .ok_or_else(|| {
+            let names: Vec<&str> = table.iter().map(|(n, _)| *n).collect();
             TrainError::Config(format!(
-                "unknown baseline pre-training method `{name}` (expected one of {})",
-                BASELINE_PRETRAIN_METHODS.map(|(n, _)| n).join(", ")
+                "unknown {what} `{name}` (expected one of {})",
+                names.join(", ")
             ))
         })
 }
@@ -268,16 +278,7 @@ pub fn baseline_pretrain_method(name: &str) -> Result<BaselinePretrain> {
 /// The pre-training head of a method named as in the paper (mean-ag, learned-ag, env-traj,
 /// red-mae).
 pub fn pretrain_method(name: &str) -> Result<Projector> {
-    PRETRAIN_METHODS
-        .iter()
-        .find(|(n, _)| *n == name)
-        .map(|(_, p)| *p)
-        .ok_or_else(|| {
-            TrainError::Config(format!(
-                "unknown pre-training method `{name}` (expected one of {})",
-                PRETRAIN_METHODS.map(|(n, _)| n).join(", ")
-            ))
-        })
+    lookup(&PRETRAIN_METHODS, name, "pre-training method")
 }
 
 impl TrainConfig {
