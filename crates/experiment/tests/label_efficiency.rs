@@ -8,6 +8,7 @@ use model::baseline::BaselinePretrain;
 
 #[test]
 fn tiny_experiment_writes_table_plot_and_resumes() {
+    let _rng = model::seeded_rng::exclusive();
     let out = std::env::temp_dir().join(format!("label-eff-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&out);
     let mut s = Settings::tiny();
@@ -84,6 +85,7 @@ fn tiny_experiment_writes_table_plot_and_resumes() {
 
 #[test]
 fn settings_are_checked() {
+    let _rng = model::seeded_rng::exclusive();
     let mut s = Settings::tiny();
     s.replicas = 0;
     let out = std::env::temp_dir().join("label-eff-never");

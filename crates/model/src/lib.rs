@@ -22,6 +22,7 @@ mod nn;
 mod parallel;
 pub mod pretrain;
 pub mod pretrain_baselines;
+pub mod seeded_rng;
 pub mod store;
 mod weights;
 

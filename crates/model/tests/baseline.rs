@@ -74,6 +74,7 @@ fn temp_file(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn baseline_parameter_count_is_exact() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let mut c = BaselineConfig::paper_baseline();
@@ -107,6 +108,7 @@ fn baseline_parameter_count_is_exact() {
 
 #[test]
 fn baseline_keys_follow_the_reference_names() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let c = BaselineConfig::paper_baseline().with_pretrain(BaselinePretrain::GraphDino);
@@ -172,6 +174,7 @@ fn baseline_keys_follow_the_reference_names() {
 
 #[test]
 fn baseline_config_serde_and_validation() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let c = BaselineConfig::paper_baseline().with_pretrain(BaselinePretrain::GraphDino);
     let text = serde_json::to_string(&c).unwrap();
@@ -197,6 +200,7 @@ fn baseline_config_serde_and_validation() {
 
 #[test]
 fn baseline_forward_shapes_with_empty_and_single_token_rows() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let c = small(BaselinePretrain::None);
@@ -250,6 +254,7 @@ fn baseline_forward_shapes_with_empty_and_single_token_rows() {
 
 #[test]
 fn pretrain_losses_are_finite_and_reach_the_encoder() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu().autodiff();
     let x = inputs(4, 12);
@@ -302,6 +307,7 @@ fn pretrain_losses_are_finite_and_reach_the_encoder() {
 
 #[test]
 fn pretrain_losses_decrease_under_adamw() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu().autodiff();
     let x = inputs(6, 12);
@@ -337,6 +343,7 @@ fn pretrain_losses_decrease_under_adamw() {
 
 #[test]
 fn graph_dino_trains_with_moving_averages() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu().autodiff();
     let x = inputs(6, 12);
     device.seed(7);
@@ -377,6 +384,7 @@ fn graph_dino_trains_with_moving_averages() {
 
 #[test]
 fn pretrain_methods_need_view_b_and_a_method() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let mut x = inputs(3, 8);
@@ -412,6 +420,7 @@ fn teacher_student(map: &TensorMap) -> Vec<(String, Vec<f32>, Vec<f32>)> {
 
 #[test]
 fn graph_dino_after_step_is_the_ema_formula() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let c = small(BaselinePretrain::GraphDino);
@@ -466,6 +475,7 @@ fn graph_dino_after_step_is_the_ema_formula() {
 
 #[test]
 fn save_load_round_trip_is_exact() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let x = inputs(3, 9);
@@ -502,6 +512,7 @@ fn save_load_round_trip_is_exact() {
 
 #[test]
 fn traj_mae_masking_is_seeded() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     let (b, n) = (3, 20);
@@ -545,6 +556,7 @@ fn traj_mae_masking_is_seeded() {
 
 #[test]
 fn info_nce_and_dino_loss_match_closed_forms() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu();
     // z_i = z_j = [e1; e2]: every row has one positive (cos 1) and two negatives (cos 0),
@@ -573,6 +585,7 @@ fn info_nce_and_dino_loss_match_closed_forms() {
 
 #[test]
 fn paper_size_forward_and_pretraining_run() {
+    let _rng = model::seeded_rng::exclusive();
     let _rng = rng_lock();
     let device = model::cpu().autodiff();
     // two rows of the reference's 1200 tokens, a quarter of them padding

@@ -26,6 +26,7 @@ fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
 
 #[test]
 fn model_a_dropout_only_in_training_forward() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu();
     let mut cfg = ModelAConfig::small_a();
     cfg.dropout = 0.3;
@@ -53,6 +54,7 @@ fn model_a_dropout_only_in_training_forward() {
 
 #[test]
 fn model_b_dropout_only_in_training_forward() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu();
     let mut cfg = ModelBConfig::small_b();
     cfg.dropout = 0.3;
@@ -82,6 +84,7 @@ fn model_b_dropout_only_in_training_forward() {
 
 #[test]
 fn old_configs_without_dropout_fields_still_parse() {
+    let _rng = model::seeded_rng::exclusive();
     let mut a = model::ModelConfig::preset("small-a")
         .unwrap()
         .to_toml()
@@ -115,6 +118,7 @@ fn old_configs_without_dropout_fields_still_parse() {
 
 #[test]
 fn parallel_inference_equals_row_by_row() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu();
     let cfg = ModelAConfig::small_a();
     let m = RedMotionA::new(&cfg, &device).unwrap();

@@ -48,6 +48,7 @@ fn small(p: Projector) -> ModelAConfig {
 
 #[test]
 fn paper_head_sizes_match_the_spec() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu();
     // spec section 2A: mean-var 2,929,152; learned 8,663,552; traj-env 790,016
     for (p, want) in [
@@ -67,6 +68,7 @@ fn paper_head_sizes_match_the_spec() {
 
 #[test]
 fn every_objective_is_finite_and_reaches_the_encoder() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu().autodiff();
     for p in METHODS {
         let cfg = small(p);
@@ -101,6 +103,7 @@ fn every_objective_is_finite_and_reaches_the_encoder() {
 
 #[test]
 fn a_few_steps_lower_every_objective_on_a_fixed_batch() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu().autodiff();
     for p in METHODS {
         let cfg = small(p);
@@ -124,6 +127,7 @@ fn a_few_steps_lower_every_objective_on_a_fixed_batch() {
 
 #[test]
 fn red_mae_masking_follows_the_device_seed_and_view_b_is_required() {
+    let _rng = model::seeded_rng::exclusive();
     let device = model::cpu();
     let cfg = small(Projector::RedMae);
     let m = RedMotionA::new(&cfg, &device).unwrap();

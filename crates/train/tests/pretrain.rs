@@ -65,6 +65,7 @@ fn scratch(name: &str) -> PathBuf {
 
 #[test]
 fn every_method_pretrains_validates_and_fine_tunes_from_it() {
+    let _rng = model::seeded_rng::exclusive();
     for (name, head) in PRETRAIN_METHODS {
         let cfg = tiny(6).into_pretraining(head).unwrap();
         assert_eq!(cfg.objective, Objective::Pretrain);
@@ -134,6 +135,7 @@ fn every_method_pretrains_validates_and_fine_tunes_from_it() {
 
 #[test]
 fn init_from_rejects_another_network_and_pretraining_needs_its_head_and_view() {
+    let _rng = model::seeded_rng::exclusive();
     let out = scratch("other");
     let cfg = tiny(1);
     train::run(&cfg, &data(2), &out, &quiet(false)).unwrap();
@@ -176,6 +178,7 @@ fn init_from_rejects_another_network_and_pretraining_needs_its_head_and_view() {
 
 #[test]
 fn paper_pretraining_presets_carry_the_paper_heads() {
+    let _rng = model::seeded_rng::exclusive();
     for (name, head) in PRETRAIN_METHODS {
         let c = TrainConfig::preset(&format!("pretrain-{name}")).unwrap();
         let ModelConfig::A(m) = &c.model else {
@@ -197,6 +200,7 @@ fn paper_pretraining_presets_carry_the_paper_heads() {
 
 #[test]
 fn training_fraction_is_a_nested_scene_subset_and_view_b_moves_real_tokens_only() {
+    let _rng = model::seeded_rng::exclusive();
     let cfg = tiny(1).data;
     let world = synth::SynthConfig::default();
     let (all, _) = synthetic_rows(&world, 9, 0, 40, &cfg).unwrap();
@@ -248,6 +252,7 @@ fn training_fraction_is_a_nested_scene_subset_and_view_b_moves_real_tokens_only(
 
 #[test]
 fn the_baseline_trains_pretrains_with_each_comparison_method_and_fine_tunes() {
+    let _rng = model::seeded_rng::exclusive();
     use model::baseline::{BaselineConfig, BaselinePretrain};
     let mut base = tiny(4);
     let mut b = BaselineConfig::small_baseline();

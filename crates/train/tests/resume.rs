@@ -77,12 +77,14 @@ fn read_bytes(p: &Path) -> Vec<u8> {
 #[test]
 #[ignore = "helper process, run by killed_and_resumed_run_is_bit_identical"]
 fn child_run() {
+    let _rng = model::seeded_rng::exclusive();
     let out = std::env::var_os("TRAIN_CHILD_OUT").expect("TRAIN_CHILD_OUT names the run folder");
     train::run(&tiny_config(), &tiny_data(), Path::new(&out), &quiet()).expect("child run");
 }
 
 #[test]
 fn killed_and_resumed_run_is_bit_identical() {
+    let _rng = model::seeded_rng::exclusive();
     let cfg = tiny_config();
     let data = tiny_data();
     let reference = scratch("reference");
@@ -218,6 +220,7 @@ fn killed_and_resumed_run_is_bit_identical() {
 
 #[test]
 fn non_finite_loss_stops_with_step_and_batch() {
+    let _rng = model::seeded_rng::exclusive();
     let mut cfg = tiny_config();
     let (mut rows, _) = synthetic_rows(&synth::SynthConfig::default(), 5, 0, 4, &cfg.data).unwrap();
     assert!(rows.len() >= 8, "two batches of 4");
