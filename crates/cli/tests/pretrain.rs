@@ -197,4 +197,39 @@ fn pretrain_resume_then_fine_tune_from_it() {
         .success();
     let s: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
     assert_eq!(s["steps"], 1);
+
+    // data parallel: the CPU named twice splits each batch; pre-training cannot be split
+    let run = redmotion()
+        .args(["train", "--config", "demo-small", "--devices", "cpu,cpu"])
+        .arg("--data")
+        .arg(&world)
+        .arg("--out")
+        .arg(dir.join("dp"))
+        .args(["--set", "limits.max_steps=1"])
+        .args(SMALL)
+        .assert()
+        .success();
+    let s: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
+    assert_eq!(s["steps"], 1);
+    let err = redmotion()
+        .args(["pretrain", "--config", "demo-small", "--method", "mean-ag"])
+        .args(["--devices", "cpu,cpu", "--data"])
+        .arg(&world)
+        .arg("--out")
+        .arg(dir.join("dp-pre"))
+        .args(SMALL)
+        .assert()
+        .failure();
+    let text = stderr(&err);
+    assert!(text.contains("pre-training on several devices"), "{text}");
+    let err = redmotion()
+        .args(["train", "--config", "demo-small", "--device", "cpu"])
+        .args(["--devices", "cpu,cpu", "--data"])
+        .arg(&world)
+        .arg("--out")
+        .arg(dir.join("dp-both"))
+        .assert()
+        .failure();
+    let text = stderr(&err);
+    assert!(text.contains("cannot be used with"), "{text}");
 }

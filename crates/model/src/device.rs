@@ -239,7 +239,9 @@ impl FromStr for DeviceSpec {
 /// Parse a comma-separated device list (`--devices cuda:0,cuda:1`) for data-parallel training.
 ///
 /// Every entry must parse with [`DeviceSpec::from_str`]; the list must be non-empty, hold one
-/// kind only (burn's data parallelism runs one backend) and name no device twice.
+/// kind only (burn's data parallelism runs one backend) and name no GPU twice. The CPU may be
+/// named several times (`cpu,cpu`): its shards then run one after another on the one CPU
+/// device, which checks data-parallel training without a GPU.
 pub fn parse_device_list(input: &str) -> Result<Vec<DeviceSpec>, DeviceSpecError> {
     let list_err = |reason: String| DeviceSpecError::List {
         input: input.to_string(),
@@ -254,7 +256,7 @@ pub fn parse_device_list(input: &str) -> Result<Vec<DeviceSpec>, DeviceSpecError
             return Err(list_err(format!("entry {} is empty", pos + 1)));
         }
         let spec: DeviceSpec = part.parse()?;
-        if specs.contains(&spec) {
+        if spec.is_gpu() && specs.contains(&spec) {
             return Err(list_err(format!("{spec} is named twice")));
         }
         if let Some(first) = specs.first()
@@ -396,12 +398,15 @@ mod tests {
     #[test]
     fn device_list_parses_and_rejects_bad_lists() {
         assert_eq!(parse_device_list("cpu").unwrap(), vec![DeviceSpec::Cpu]);
+        assert_eq!(
+            parse_device_list("cpu, cpu").unwrap(),
+            vec![DeviceSpec::Cpu, DeviceSpec::Cpu]
+        );
         for (input, needle) in [
             ("", "no device given"),
             ("  ", "no device given"),
             ("cpu,", "entry 2 is empty"),
             (",cpu", "entry 1 is empty"),
-            ("cpu,cpu", "cpu is named twice"),
         ] {
             let err = parse_device_list(input).unwrap_err();
             assert!(err.to_string().contains(needle), "{input}: {err}");

@@ -10,6 +10,7 @@
 //! - [`validate`]: validation loss, minADE/minFDE and a constant-velocity baseline.
 //! - [`checkpoint`]: the run folder layout and atomic checkpoints.
 //! - [`run`](mod@run): the training loop ([`run()`]) with exact resume.
+//! - [`data_parallel`]: one batch split across several devices (`--devices cuda:0,cuda:1`).
 //! - [`curve`]: the training-curve PNG.
 //! - [`load`]: [`load_run_model`] for evaluation and prediction (runs, checkpoints, reference
 //!   weights).
@@ -20,6 +21,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod curve;
 pub mod data;
+pub mod data_parallel;
 pub mod error;
 pub mod load;
 pub mod net;

@@ -14,9 +14,10 @@ use crate::checkpoint::{
     RngState, STATE_FILE, STATE_FORMAT, checkpoint_dir, read_optimizer, read_state, recover,
     write_atomic, write_checkpoint,
 };
-use crate::config::TrainConfig;
+use crate::config::{Objective, TrainConfig};
 use crate::data::{DataSource, Loader, StreamPosition, TrainData};
 use crate::error::{Result, TrainError};
+use crate::data_parallel::{PRETRAIN_ON_SEVERAL_DEVICES, Replicas, sharded_train_step};
 use crate::net::{Batch, Net, adamw, train_step};
 use crate::schedule::SchedulerState;
 use crate::validate::{ValMetrics, validate};
@@ -31,9 +32,11 @@ pub struct RunOptions {
     pub progress: bool,
     /// Print validation results and the stop reason on stderr.
     pub verbose: bool,
-    /// The device to train and validate on (`cpu`, `cuda:N`, `vulkan:N`; GPU kinds need the
-    /// matching cargo feature of the `model` crate).
-    pub device: model::device::DeviceSpec,
+    /// The devices to train on (`cpu`, `cuda:N`, `vulkan:N`; GPU kinds need the matching
+    /// cargo feature of the `model` crate). One device: ordinary training. Several: each batch
+    /// is split across them (data parallel, [`crate::data_parallel`]); the first is the main
+    /// device, which holds the optimiser and runs validation and checkpoints.
+    pub devices: Vec<model::device::DeviceSpec>,
 }
 
 impl Default for RunOptions {
@@ -42,7 +45,7 @@ impl Default for RunOptions {
             resume: false,
             progress: true,
             verbose: true,
-            device: model::device::DeviceSpec::Cpu,
+            devices: vec![model::device::DeviceSpec::Cpu],
         }
     }
 }
@@ -372,8 +375,19 @@ pub fn run(
     opts: &RunOptions,
 ) -> Result<TrainSummary> {
     config.validate()?;
-    let base = opts.device.device();
-    let device = base.clone().autodiff();
+    let replicas = Replicas::new(&opts.devices)?;
+    if replicas.len() > 1 && config.objective == Objective::Pretrain {
+        return Err(TrainError::Config(PRETRAIN_ON_SEVERAL_DEVICES.into()));
+    }
+    if replicas.len() > config.data.batch_size {
+        return Err(TrainError::Config(format!(
+            "{} devices share batches of {}: every device needs at least one sample",
+            replicas.len(),
+            config.data.batch_size
+        )));
+    }
+    let base = opts.devices[0].device();
+    let device = replicas.main().clone();
     let last_dir = checkpoint_dir(out, LAST);
     let (mut net, optim, st) = if opts.resume {
         recover(out, LAST)?;
@@ -537,17 +551,29 @@ pub fn run(
             };
             let batch = batch?;
             let ts = Instant::now();
-            device.seed(step_seed(config.seed, t.st.step));
+            replicas.seed(step_seed(config.seed, t.st.step));
             let lr = t.st.scheduler.lr();
-            let (next, loss_v, grad_norm) = train_step(
-                net,
-                &mut t.optim,
-                &batch,
-                config.objective,
-                lr,
-                clip,
-                &device,
-            )?;
+            let (next, loss_v, grad_norm) = if replicas.len() > 1 {
+                sharded_train_step(
+                    net,
+                    &mut t.optim,
+                    &batch,
+                    config.objective,
+                    lr,
+                    clip,
+                    &replicas,
+                )?
+            } else {
+                train_step(
+                    net,
+                    &mut t.optim,
+                    &batch,
+                    config.objective,
+                    lr,
+                    clip,
+                    &device,
+                )?
+            };
             net = next;
             if !loss_v.is_finite() {
                 t.log.write(serde_json::json!({

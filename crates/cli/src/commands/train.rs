@@ -50,8 +50,25 @@ pub struct RunArgs {
     pub no_progress: bool,
     /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
     /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "devices")]
     pub device: Option<model::device::DeviceSpec>,
+    /// Data-parallel training: each batch is split across these devices of one kind, e.g.
+    /// cuda:0,cuda:1 (the first holds the optimiser, validation and checkpoints). `cpu,cpu`
+    /// runs the shards one after another on the CPU, to check the sharding without a GPU.
+    #[arg(long, value_name = "LIST")]
+    pub devices: Option<DeviceList>,
+}
+
+/// A `--devices` value: comma-separated devices of one kind.
+#[derive(Debug, Clone)]
+pub struct DeviceList(pub Vec<model::device::DeviceSpec>);
+
+impl std::str::FromStr for DeviceList {
+    type Err = model::device::DeviceSpecError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        model::device::parse_device_list(s).map(DeviceList)
+    }
 }
 
 fn shards(inputs: &[PathBuf]) -> Result<Vec<PathBuf>> {
@@ -153,7 +170,10 @@ pub fn execute(
         resume,
         progress: !args.no_progress,
         verbose: true,
-        device: crate::predictors::device_or_env(args.device)?,
+        devices: match args.devices.clone() {
+            Some(DeviceList(list)) => list,
+            None => vec![crate::predictors::device_or_env(args.device)?],
+        },
     };
     let s = train::run(&config, &data, &out, &opts)?;
     if args.json {
