@@ -7,6 +7,9 @@
 //!   targets), from `shared/data/womd/motion_data_one_scenario.tfrecord` and
 //!   `womd_scenario_input.tfrecord` when present, else synthetic Scenario records.
 //!
+//! - variant B per phase (`variant_b_phases`): decode only, packing only and pre-processing
+//!   only, each on pre-computed inputs, one core.
+//!
 //! `cargo bench -p features --bench samples`
 
 use std::path::{Path, PathBuf};
@@ -113,6 +116,51 @@ fn bench(c: &mut Criterion) {
             (0..copies)
                 .into_par_iter()
                 .map(|_| recs.iter().map(b_scene).sum::<usize>())
+                .sum::<usize>()
+        })
+    });
+    g.finish();
+
+    // Variant B per phase on one core, each on the previous phase's output prepared outside
+    // the timed loop: decode (record -> Scenario), pack (Scenario -> PackedScene), preprocess
+    // (PackedScene -> BInputs). The three add up to `variant_b/one_core` per scene.
+    let scenes: Vec<_> = recs
+        .iter()
+        .map(|r| scenario(r.1, &r.0, &r.2).expect("scenario"))
+        .collect();
+    let packed: Vec<_> = scenes
+        .iter()
+        .map(|s| pack_scenario(s, &PackOptions::default()).expect("pack"))
+        .collect();
+    let mut g = c.benchmark_group("variant_b_phases");
+    g.sample_size(20);
+    g.throughput(Throughput::Elements(recs.len() as u64));
+    g.bench_function(format!("decode_{}_scenes", recs.len()), |b| {
+        b.iter(|| {
+            recs.iter()
+                .map(|r| scenario(r.1, &r.0, &r.2).expect("scenario").tracks.len())
+                .sum::<usize>()
+        })
+    });
+    g.bench_function(format!("pack_{}_scenes", recs.len()), |b| {
+        b.iter(|| {
+            scenes
+                .iter()
+                .map(|s| {
+                    pack_scenario(s, &PackOptions::default())
+                        .expect("pack")
+                        .map
+                        .id
+                        .len()
+                })
+                .sum::<usize>()
+        })
+    });
+    g.bench_function(format!("preprocess_{}_scenes", recs.len()), |b| {
+        b.iter(|| {
+            packed
+                .iter()
+                .map(|p| preprocess(p, &PreprocessOptions::default()).ref_idx.len())
                 .sum::<usize>()
         })
     });

@@ -611,6 +611,22 @@ impl Scenario {
                     n
                 ));
             }
+            // Fast path: a sum of finite values is finite or overflows; any NaN or infinity
+            // makes it non-finite. Only then look for the offending field.
+            if track.states.iter().all(|s| {
+                (s.center_x
+                    + s.center_y
+                    + s.center_z
+                    + s.length as f64
+                    + s.width as f64
+                    + s.height as f64
+                    + s.heading
+                    + s.velocity_x
+                    + s.velocity_y)
+                    .is_finite()
+            }) {
+                continue;
+            }
             for (si, s) in track.states.iter().enumerate() {
                 let fields = [
                     ("center_x", s.center_x),
@@ -632,6 +648,10 @@ impl Scenario {
             }
         }
         for (fi, f) in self.map_features.iter().enumerate() {
+            let points = f.kind.points();
+            if points.iter().all(|p| (p.x + p.y + p.z).is_finite()) {
+                continue;
+            }
             if let Some((pi, p)) = f
                 .kind
                 .points()

@@ -218,7 +218,12 @@ struct ShardLoss {
 }
 
 /// Forward `net` on `batch` (on `device`) in training mode and its loss as sums and counts.
-fn shard_loss(net: &Net, batch: &Batch, objective: Objective, device: &Device) -> Result<ShardLoss> {
+fn shard_loss(
+    net: &Net,
+    batch: &Batch,
+    objective: Objective,
+    device: &Device,
+) -> Result<ShardLoss> {
     if objective == Objective::Pretrain {
         return Err(TrainError::Config(PRETRAIN_ON_SEVERAL_DEVICES.into()));
     }
@@ -255,7 +260,11 @@ fn each<T: Send, R: Send>(
     f: impl Fn(usize, T) -> Result<R> + Sync,
 ) -> Result<Vec<R>> {
     if !threaded {
-        return items.into_iter().enumerate().map(|(i, t)| f(i, t)).collect();
+        return items
+            .into_iter()
+            .enumerate()
+            .map(|(i, t)| f(i, t))
+            .collect();
     }
     std::thread::scope(|s| {
         let handles: Vec<_> = items
@@ -271,7 +280,9 @@ fn each<T: Send, R: Send>(
             .enumerate()
             .map(|(i, h)| {
                 h.join().unwrap_or_else(|_| {
-                    Err(TrainError::Data(format!("the worker of device {i} panicked")))
+                    Err(TrainError::Data(format!(
+                        "the worker of device {i} panicked"
+                    )))
                 })
             })
             .collect()
@@ -308,7 +319,13 @@ pub fn sharded_train_step(
     })?;
     let parts = forwards.first().map_or(0, |(_, l)| l.counts.len());
     let totals: Vec<f64> = (0..parts)
-        .map(|j| forwards.iter().map(|(_, l)| l.counts[j]).sum::<f64>().max(1.0))
+        .map(|j| {
+            forwards
+                .iter()
+                .map(|(_, l)| l.counts[j])
+                .sum::<f64>()
+                .max(1.0)
+        })
         .collect();
     // Phase 2: each shard's share of the batch loss, backward, gradients onto the main device.
     let backwards = each(threaded, forwards, |_, (replica, l)| {
@@ -319,7 +336,10 @@ pub fn sharded_train_step(
             .map(|(s, &t)| s.div_scalar(t))
             .reduce(|a, b| a + b)
             .ok_or_else(|| TrainError::Data("a shard without a loss".into()))?;
-        let value = model::to_vec(loss.clone()).first().copied().unwrap_or(f32::NAN);
+        let value = model::to_vec(loss.clone())
+            .first()
+            .copied()
+            .unwrap_or(f32::NAN);
         if !value.is_finite() {
             return Ok((value, None));
         }

@@ -43,7 +43,7 @@ const N_TL_MAX: usize = 40;
 /// World-frame agent arrays of all tracks (the reference's 1300-slot episode arrays).
 struct Episode {
     n: usize,
-    /// `[91, n]`.
+    /// `[n, 91]` (indexed with [`Episode::at`]).
     valid: Vec<bool>,
     pos: Vec<[f32; 3]>,
     vel: Vec<[f32; 2]>,
@@ -59,8 +59,9 @@ struct Episode {
 }
 
 impl Episode {
+    /// Flat index of (step `k`, slot `i`): slot-major, so one track's steps are contiguous.
     fn at(&self, k: usize, i: usize) -> usize {
-        k * self.n + i
+        i * N_STEP + k
     }
     fn swap_slots(&mut self, a: usize, b: usize) {
         for k in 0..N_STEP {
@@ -109,7 +110,9 @@ pub fn unwrap_f32(p: &[f32]) -> Vec<f32> {
 }
 
 /// SciPy `interp1d` (linear) at the integer step `x` from float32 knots: the slope is the
-/// float32 difference widened, the result float64 (README 3.3 "Interpolation").
+/// float32 difference widened, the result float64 (README 3.3 "Interpolation"). The
+/// definition [`fill_sim`] computes incrementally (the tests compare both).
+#[cfg(test)]
 fn interp(knots: &[usize], y: &[f32], x: usize) -> f64 {
     let idx = knots.partition_point(|&k| k < x).clamp(1, knots.len() - 1);
     let (lo, hi) = (idx - 1, idx);
@@ -154,6 +157,27 @@ fn check_finite(s: &Scenario) -> Result<()> {
         what,
     };
     for (ti, t) in s.tracks.iter().enumerate() {
+        // Fast path: a sum of finite values is finite or overflows; a NaN or infinity makes it
+        // non-finite. Only then look for the offending state.
+        let sum = t
+            .states
+            .iter()
+            .filter(|st| st.valid)
+            .fold(0.0f64, |acc, st| {
+                acc + (st.center_x
+                    + st.center_y
+                    + st.center_z
+                    + st.heading
+                    + st.velocity_x
+                    + st.velocity_y
+                    + st.length as f64
+                    + st.width as f64
+                    + st.height as f64)
+                    * 0.0
+            });
+        if sum == 0.0 {
+            continue;
+        }
         for (k, st) in t.states.iter().enumerate() {
             let vals = [
                 st.center_x,
@@ -175,9 +199,15 @@ fn check_finite(s: &Scenario) -> Result<()> {
         }
     }
     for mf in &s.map_features {
-        if mf
-            .kind
-            .points()
+        let points = mf.kind.points();
+        if points
+            .iter()
+            .fold(0.0f64, |acc, p| acc + (p.x + p.y + p.z) * 0.0)
+            == 0.0
+        {
+            continue;
+        }
+        if points
             .iter()
             .any(|p| !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()))
         {
@@ -298,29 +328,37 @@ fn collect_agents(s: &Scenario, notes: &mut Vec<String>) -> Episode {
             let norm = (v[0] * v[0] + v[1] * v[1]).sqrt();
             // Only the sign of the projection is used: float64 sin/cos rounded to float32
             // (NumPy's float32 kernel differs by at most an ulp, which cannot flip a sign
-            // except for projections within an ulp of zero).
-            let (sn, c) = (yaw as f64).sin_cos();
-            let (c, sn) = (c as f32, sn as f32);
-            let proj = c * v[0] + sn * v[1];
-            let sign = if proj > 0.0 {
-                1.0
-            } else if proj < 0.0 {
-                -1.0
-            } else {
+            // except for projections within an ulp of zero). A zero velocity projects to
+            // (+/-) 0 whatever the yaw: sign 0, speed +0.
+            e.spd[at] = if v[0] == 0.0 && v[1] == 0.0 {
                 0.0
+            } else {
+                let (sn, c) = (yaw as f64).sin_cos();
+                let (c, sn) = (c as f32, sn as f32);
+                let proj = c * v[0] + sn * v[1];
+                let sign = if proj > 0.0 {
+                    1.0
+                } else if proj < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                };
+                norm * sign
             };
-            e.spd[at] = norm * sign;
             e.goal[i] = [e.pos[at][0], e.pos[at][1], yaw, e.spd[at]];
         }
         if count > 0.0 {
             e.size[i] = [(l / count) as f32, (w / count) as f32, (h / count) as f32];
         }
-        let steps: Vec<usize> = (STEP_CURRENT..N_STEP).map(|k| e.at(k, i)).collect();
-        let valid: Vec<bool> = steps.iter().map(|&a| e.valid[a]).collect();
-        let pos: Vec<[f32; 3]> = steps.iter().map(|&a| e.pos[a]).collect();
-        let yaw: Vec<f32> = steps.iter().map(|&a| e.yaw[a]).collect();
-        let spd: Vec<f32> = steps.iter().map(|&a| e.spd[a]).collect();
-        e.cmd[i][classify(&valid, &pos, &yaw, &spd)] = true;
+        // Steps current..91 of this track are contiguous.
+        let r = e.at(STEP_CURRENT, i)..e.at(N_STEP - 1, i) + 1;
+        let class = classify(
+            &e.valid[r.clone()],
+            &e.pos[r.clone()],
+            &e.yaw[r.clone()],
+            &e.spd[r],
+        );
+        e.cmd[i][class] = true;
     }
     e
 }
@@ -429,43 +467,84 @@ fn filter_map(slots: &mut [MapSlot], rel: &[[f32; 3]]) -> Vec<usize> {
     (0..slots.len()).filter(|&i| any(&slots[i])).collect()
 }
 
+/// True when some point `q` of `points` has `dist2(q, p) <= r`, with `dist2`'s exact float32
+/// rounding. A vectorised squared-distance test with a 1 % margin picks the chunks that can
+/// hold such a point (sqrt is monotone, so x > 1.0201 r^2 means dist2 > r); those are checked
+/// exactly. NaN distances never count, as in the reference's `min`.
+fn any_within(points: &[[f32; 2]], p: [f32; 2], r: f32) -> bool {
+    let bound = r * r * 1.0201;
+    points.chunks(32).any(|chunk| {
+        let maybe = chunk.iter().fold(false, |hit, q| {
+            let dx = q[0] - p[0];
+            let dy = q[1] - p[1];
+            hit | (dx * dx + dy * dy <= bound)
+        });
+        maybe && chunk.iter().any(|&q| dist2(q, p) <= r)
+    })
+}
+
+/// True when some vehicle-lane node lies within 3 m of `p` (strictly, `dist2`'s rounding) and
+/// points along the heading (c, s) (strictly positive dot product); chunked as [`any_within`].
+fn on_vehicle_lane(pos: &[[f32; 2]], dir: &[[f32; 2]], p: [f32; 2], c: f32, s: f32) -> bool {
+    let bound = 9.0 * 1.0201;
+    pos.chunks(32).zip(dir.chunks(32)).any(|(pc, dc)| {
+        let maybe = pc.iter().fold(false, |hit, q| {
+            let dx = q[0] - p[0];
+            let dy = q[1] - p[1];
+            hit | (dx * dx + dy * dy < bound)
+        });
+        maybe
+            && pc
+                .iter()
+                .zip(dc)
+                .any(|(&q, d)| dist2(q, p) < 3.0 && d[0] * c + d[1] * s > 0.0)
+    })
+}
+
 /// The agent filter (README 3.3 "Agent selection", validation) on the 11-step history;
 /// returns (sim mask, no-sim mask) over the episode slots.
 // Slot loops mirror the reference's, whose decisions depend on the masks changing as it goes.
 #[allow(clippy::needless_range_loop)]
 fn filter_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> (Vec<bool>, Vec<bool>) {
     let n = e.n;
-    let hist = |i: usize| (0..N_HIST).map(move |k| k * n + i);
     let relevant: Vec<bool> = e.role.iter().map(|r| r.iter().any(|&b| b)).collect();
-    let mut valid: Vec<bool> = e.valid[..N_HIST * n].to_vec();
-    let any_valid = |v: &[bool], i: usize| (0..N_HIST).any(|k| v[k * n + i]);
+    // `alive[i]`: agent i has a valid history step left. Agents are only ever removed whole
+    // (all history steps cleared), so this mask and its count describe the reference's
+    // per-step mask completely.
+    let mut alive: Vec<bool> = (0..n)
+        .map(|i| (0..N_HIST).any(|k| e.valid[e.at(k, i)]))
+        .collect();
+    let mut count = alive.iter().filter(|&&a| a).count();
     let rel: Vec<[f32; 2]> = (0..N_HIST)
         .flat_map(|k| (0..n).map(move |i| (k, i)))
-        .filter(|&(k, i)| relevant[i] && e.valid[k * n + i])
+        .filter(|&(k, i)| relevant[i] && e.valid[e.at(k, i)])
         .map(|(k, i)| {
-            let p = e.pos[k * n + i];
+            let p = e.pos[e.at(k, i)];
             [p[0], p[1]]
         })
         .collect();
-    for i in 0..n {
-        if !relevant[i] && !any_valid(&valid, i) {
-            for k in hist(i) {
-                valid[k] = false;
-            }
-        }
-    }
-    let count = |v: &[bool]| (0..n).filter(|&i| any_valid(v, i)).count();
+    // First and last valid history position of a (still alive) agent.
+    let ends = |i: usize| -> ([f32; 2], [f32; 2]) {
+        let first = (0..N_HIST)
+            .find(|&k| e.valid[e.at(k, i)])
+            .expect("alive agent");
+        let last = (0..N_HIST)
+            .rfind(|&k| e.valid[e.at(k, i)])
+            .expect("alive agent");
+        let p = |k: usize| [e.pos[e.at(k, i)][0], e.pos[e.at(k, i)][1]];
+        (p(first), p(last))
+    };
     let slow: Vec<bool> = (0..n)
         .map(|i| {
             let mut sum = 0.0f32;
-            for k in hist(i) {
-                sum += e.spd[k];
+            for k in 0..N_HIST {
+                sum += e.spd[e.at(k, i)];
             }
             sum * 0.1 < 0.5
         })
         .collect();
     let still: Vec<bool> = (0..n)
-        .map(|i| slow[i] && !relevant[i] && any_valid(&valid, i))
+        .map(|i| slow[i] && !relevant[i] && alive[i])
         .collect();
     let lane_pos: Vec<[f32; 2]> = map
         .pos
@@ -474,26 +553,18 @@ fn filter_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> (Vec<b
         .filter(|(_, v)| **v)
         .map(|(p, _)| *p)
         .collect();
-    let poses = |v: &[bool], i: usize| -> Vec<[f32; 2]> {
-        hist(i)
-            .filter(|&k| v[k])
-            .map(|k| [e.pos[k][0], e.pos[k][1]])
-            .collect()
-    };
     let mut start = None;
     let mut end = None;
     for i in 0..n {
-        if still[i] && count(&valid) > N_AGENT {
-            let p = poses(&valid, i);
-            let (s0, s1) = (p[0], p[p.len() - 1]);
+        if still[i] && count > N_AGENT {
+            let (s0, s1) = ends(i);
             start = Some(s0);
             end = Some(s1);
             let far_rel = min_dist2(&rel, s0) > 20.0 && min_dist2(&rel, s1) > 20.0;
-            let far_lane = min_dist2(&lane_pos, s0) > 20.0 && min_dist2(&lane_pos, s1) > 20.0;
-            if far_rel && far_lane {
-                for k in hist(i) {
-                    valid[k] = false;
-                }
+            // min distance > 20 <=> no distance <= 20 (NaN ignored by both).
+            if far_rel && !any_within(&lane_pos, s0, 20.0) && !any_within(&lane_pos, s1, 20.0) {
+                alive[i] = false;
+                count -= 1;
             }
         }
     }
@@ -513,34 +584,32 @@ fn filter_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> (Vec<b
         }
     }
     let parked: Vec<bool> = (0..n)
-        .map(|i| slow[i] && !relevant[i] && any_valid(&valid, i) && e.agent_type[i][0])
+        .map(|i| slow[i] && !relevant[i] && alive[i] && e.agent_type[i][0])
         .collect();
     for i in 0..n {
-        if parked[i] && count(&valid) > N_AGENT {
-            let last = hist(i).rfind(|&k| valid[k]).expect("valid agent");
+        if parked[i] && count > N_AGENT {
+            let last = (0..N_HIST)
+                .rfind(|&k| e.valid[e.at(k, i)])
+                .expect("valid agent");
+            let last = e.at(last, i);
             let p = [e.pos[last][0], e.pos[last][1]];
-            let (c, s) = cos_sin_f32(e.yaw[last]);
-            let on_lane = veh_pos
-                .iter()
-                .zip(&veh_dir)
-                .any(|(&q, d)| dist2(q, p) < 3.0 && d[0] * c + d[1] * s > 0.0);
             // Step 1 always examined an agent before this one can be examined (the count
             // only decreases), so start/end are set.
             let (s0, s1) = (start.unwrap_or(p), end.unwrap_or(p));
             let far_rel = min_dist2(&rel, s0) > 10.0 && min_dist2(&rel, s1) > 10.0;
-            if far_rel && !on_lane {
-                for k in hist(i) {
-                    valid[k] = false;
+            if far_rel {
+                let (c, s) = cos_sin_f32(e.yaw[last]);
+                if !on_vehicle_lane(&veh_pos, &veh_dir, p, c, s) {
+                    alive[i] = false;
+                    count -= 1;
                 }
             }
         }
     }
     let mut d = THRESH_AGENT;
-    let mut cnt = count(&valid);
+    let mut cnt = count;
     while cnt > N_AGENT {
-        let remain: Vec<bool> = (0..n)
-            .map(|i| !relevant[i] && any_valid(&valid, i))
-            .collect();
+        let remain: Vec<bool> = (0..n).map(|i| !relevant[i] && alive[i]).collect();
         if !remain.iter().any(|&r| r) {
             notes.push(format!(
                 "{cnt} relevant agents > {N_AGENT} (reference: endless loop); the first {N_AGENT} kept"
@@ -549,12 +618,10 @@ fn filter_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> (Vec<b
         }
         for i in 0..n {
             if remain[i] {
-                let p = poses(&valid, i);
-                let near = min_dist2(&rel, p[0]).min(min_dist2(&rel, p[p.len() - 1]));
+                let (p0, p1) = ends(i);
+                let near = min_dist2(&rel, p0).min(min_dist2(&rel, p1));
                 if near >= d {
-                    for k in hist(i) {
-                        valid[k] = false;
-                    }
+                    alive[i] = false;
                     cnt -= 1;
                 }
                 if cnt == N_AGENT {
@@ -564,34 +631,68 @@ fn filter_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> (Vec<b
         }
         d *= 0.5;
     }
-    let sim: Vec<bool> = (0..n).map(|i| any_valid(&valid, i)).collect();
-    let no_sim: Vec<bool> = (0..n).map(|i| any_valid(&e.valid, i) && !sim[i]).collect();
-    (sim, no_sim)
+    let no_sim: Vec<bool> = (0..n)
+        .map(|i| !alive[i] && (0..N_HIST).any(|k| e.valid[e.at(k, i)]))
+        .collect();
+    (alive, no_sim)
 }
 
 /// Fills sim slot `slot` of `out` from episode slot `idx` over the first `steps` steps, with
-/// gap interpolation.
+/// gap interpolation ([`interp`] at every step; the segment and its slopes are found once per
+/// segment instead of per step, which gives the same numbers).
 fn fill_sim(out: &mut AgentBlock, slot: usize, e: &Episode, idx: usize, steps: usize) {
-    let n = e.n;
-    let knots: Vec<usize> = (0..steps).filter(|&k| e.valid[k * n + idx]).collect();
+    let mut knots = [0usize; N_STEP];
+    let mut nk = 0;
+    for k in 0..steps {
+        if e.valid[e.at(k, idx)] {
+            knots[nk] = k;
+            nk += 1;
+        }
+    }
+    let knots = &knots[..nk];
     if knots.len() > 1 {
-        let series =
-            |f: &dyn Fn(usize) -> f32| knots.iter().map(|&k| f(k * n + idx)).collect::<Vec<f32>>();
-        let px = series(&|a| e.pos[a][0]);
-        let py = series(&|a| e.pos[a][1]);
-        let vx = series(&|a| e.vel[a][0]);
-        let vy = series(&|a| e.vel[a][1]);
-        let sp = series(&|a| e.spd[a]);
-        let yw = unwrap_f32(&series(&|a| e.yaw[a]));
+        // Series at the knots: px, py, vx, vy, spd, unwrapped yaw.
+        let mut y = [[0.0f32; N_STEP]; 6];
+        let mut yaw = [0.0f32; N_STEP];
+        for (j, &k) in knots.iter().enumerate() {
+            let a = e.at(k, idx);
+            y[0][j] = e.pos[a][0];
+            y[1][j] = e.pos[a][1];
+            y[2][j] = e.vel[a][0];
+            y[3][j] = e.vel[a][1];
+            y[4][j] = e.spd[a];
+            yaw[j] = e.yaw[a];
+        }
+        let yw = unwrap_f32(&yaw[..nk]);
+        y[5][..nk].copy_from_slice(&yw);
         let (s0, s1) = (knots[0], knots[knots.len() - 1]);
         let mut prev: Option<(f64, f64)> = None;
+        let mut seg = 0;
+        let mut slope = [0.0f64; 6];
+        let mut v = [0.0f64; 6];
         for x in s0..=s1 {
+            // interp's segment: the first knot >= x, at least the second one.
+            let mut hi = seg.max(1);
+            while knots[hi] < x {
+                hi += 1;
+            }
+            let lo = hi - 1;
+            if hi != seg {
+                seg = hi;
+                let span = (knots[hi] - knots[lo]) as f64;
+                for c in 0..6 {
+                    slope[c] = (y[c][hi] - y[c][lo]) as f64 / span;
+                }
+            }
+            let dx = (x - knots[lo]) as f64;
+            for c in 0..6 {
+                v[c] = slope[c] * dx + y[c][lo] as f64;
+            }
             let at = out.at(x, slot);
-            let spd = interp(&knots, &sp, x);
-            let yaw = interp(&knots, &yw, x);
+            let (spd, yaw) = (v[4], v[5]);
             out.valid[at] = true;
-            out.pos[at] = [interp(&knots, &px, x) as f32, interp(&knots, &py, x) as f32];
-            out.vel[at] = [interp(&knots, &vx, x) as f32, interp(&knots, &vy, x) as f32];
+            out.pos[at] = [v[0] as f32, v[1] as f32];
+            out.vel[at] = [v[2] as f32, v[3] as f32];
             out.spd[at] = spd as f32;
             out.yaw_bbox[at] = yaw as f32;
             if let Some((ps, py)) = prev {
@@ -601,7 +702,7 @@ fn fill_sim(out: &mut AgentBlock, slot: usize, e: &Episode, idx: usize, steps: u
             prev = Some((spd, yaw));
         }
     } else if let Some(&k) = knots.first() {
-        let (at, a) = (out.at(k, slot), k * n + idx);
+        let (at, a) = (out.at(k, slot), e.at(k, idx));
         out.valid[at] = true;
         out.pos[at] = [e.pos[a][0], e.pos[a][1]];
         out.vel[at] = e.vel[a];
@@ -615,9 +716,8 @@ fn fill_sim(out: &mut AgentBlock, slot: usize, e: &Episode, idx: usize, steps: u
 }
 
 fn fill_no_sim(out: &mut AgentBlock, slot: usize, e: &Episode, idx: usize, steps: usize) {
-    let n = e.n;
     for k in 0..steps {
-        let (at, a) = (out.at(k, slot), k * n + idx);
+        let (at, a) = (out.at(k, slot), e.at(k, idx));
         out.valid[at] = e.valid[a];
         out.pos[at] = [e.pos[a][0], e.pos[a][1]];
         out.vel[at] = e.vel[a];
@@ -631,7 +731,7 @@ fn fill_no_sim(out: &mut AgentBlock, slot: usize, e: &Episode, idx: usize, steps
 
 /// Clears the history attributes of an agent never valid in the history (README 3.3).
 fn history_attrs(e: &Episode, idx: usize) -> ([bool; 3], [f32; 3], i64) {
-    if (0..N_HIST).any(|k| e.valid[k * e.n + idx]) {
+    if (0..N_HIST).any(|k| e.valid[e.at(k, idx)]) {
         (e.agent_type[idx], e.size[idx], e.id[idx])
     } else {
         ([false; 3], [0.0; 3], -1)
@@ -707,7 +807,7 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
         }
     }
     for i in 0..e.n {
-        if (0..N_STEP).any(|k| e.valid[k * e.n + i]) {
+        if (0..N_STEP).any(|k| e.valid[e.at(k, i)]) {
             let g = tf.point([e.goal[i][0], e.goal[i][1]]);
             e.goal[i][0] = g[0];
             e.goal[i][1] = g[1];
@@ -726,8 +826,8 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
     // Map filter and repack.
     let rel: Vec<[f32; 3]> = (0..N_HIST)
         .flat_map(|k| (0..e.n).map(move |i| (k, i)))
-        .filter(|&(k, i)| e.role[i].iter().any(|&b| b) && e.valid[k * e.n + i])
-        .map(|(k, i)| e.pos[k * e.n + i])
+        .filter(|&(k, i)| e.role[i].iter().any(|&b| b) && e.valid[e.at(k, i)])
+        .map(|(k, i)| e.pos[e.at(k, i)])
         .collect();
     let kept = filter_map(&mut slots, &rel);
     let with_map = !kept.is_empty();
@@ -891,6 +991,99 @@ mod tests {
         let u = unwrap_f32(&[3.0, -3.0, -2.9]);
         assert!((u[1] - (2.0 * std::f32::consts::PI - 3.0)).abs() < 1e-5);
         assert!(u[2] > u[1]);
+    }
+
+    #[test]
+    fn fill_sim_equals_interp_at_every_step() {
+        let mut rng = Rng::new(5);
+        let n = 3;
+        let mut e = Episode {
+            n,
+            valid: vec![false; N_STEP * n],
+            pos: vec![[0.0; 3]; N_STEP * n],
+            vel: vec![[0.0; 2]; N_STEP * n],
+            spd: vec![0.0; N_STEP * n],
+            yaw: vec![0.0; N_STEP * n],
+            agent_type: vec![[true, false, false]; n],
+            role: vec![[false; 3]; n],
+            size: vec![[1.0; 3]; n],
+            goal: vec![[0.0; 4]; n],
+            cmd: vec![[false; N_CMD]; n],
+            id: vec![4; n],
+        };
+        for a in 0..N_STEP * n {
+            e.valid[a] = rng.unit_f32() < 0.4;
+            e.pos[a] = [
+                rng.uniform_f32(-50.0, 50.0),
+                rng.uniform_f32(-50.0, 50.0),
+                0.0,
+            ];
+            e.vel[a] = [rng.uniform_f32(-9.0, 9.0), rng.uniform_f32(-9.0, 9.0)];
+            e.spd[a] = rng.uniform_f32(-9.0, 9.0);
+            e.yaw[a] = rng.uniform_f32(-7.0, 7.0);
+        }
+        for idx in 0..n {
+            for steps in [N_HIST, N_STEP] {
+                let mut out = AgentBlock::new(steps, 1, true);
+                fill_sim(&mut out, 0, &e, idx, steps);
+                let knots: Vec<usize> = (0..steps).filter(|&k| e.valid[e.at(k, idx)]).collect();
+                if knots.len() < 2 {
+                    continue;
+                }
+                let series = |f: &dyn Fn(usize) -> f32| -> Vec<f32> {
+                    knots.iter().map(|&k| f(e.at(k, idx))).collect()
+                };
+                let px = series(&|a| e.pos[a][0]);
+                let sp = series(&|a| e.spd[a]);
+                let yw = unwrap_f32(&series(&|a| e.yaw[a]));
+                for x in knots[0]..=knots[knots.len() - 1] {
+                    assert!(out.valid[x]);
+                    assert_eq!(out.pos[x][0], interp(&knots, &px, x) as f32);
+                    assert_eq!(out.spd[x], interp(&knots, &sp, x) as f32);
+                    assert_eq!(out.yaw_bbox[x], interp(&knots, &yw, x) as f32);
+                    if x > knots[0] {
+                        let acc = (interp(&knots, &sp, x) - interp(&knots, &sp, x - 1)) / 0.1;
+                        assert_eq!(out.acc[x], acc as f32);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn within_tests_equal_the_min_distance_tests() {
+        let mut rng = Rng::new(9);
+        // Points on and near the 20 m and 3 m circles around p, plus random ones.
+        let p = [3.25f32, -1.5];
+        let mut pts = Vec::new();
+        for i in 0..4000 {
+            let a = i as f32 * 0.37;
+            let r = match i % 4 {
+                0 => 20.0,
+                1 => 3.0,
+                2 => 20.0 * (1.0 + (rng.unit_f32() - 0.5) * 1e-6),
+                _ => rng.uniform_f32(0.0, 60.0),
+            };
+            pts.push([p[0] + r * a.cos(), p[1] + r * a.sin()]);
+        }
+        let dirs: Vec<[f32; 2]> = pts
+            .iter()
+            .map(|_| [rng.uniform_f32(-1.0, 1.0), rng.uniform_f32(-1.0, 1.0)])
+            .collect();
+        for w in (1..pts.len()).step_by(97) {
+            let set = &pts[w..(w + 50).min(pts.len())];
+            let far = min_dist2(set, p) > 20.0;
+            assert_eq!(far, !any_within(set, p, 20.0));
+            let (c, s) = (0.6f32, 0.8f32);
+            let d = &dirs[w..(w + 50).min(pts.len())];
+            let brute = set
+                .iter()
+                .zip(d)
+                .any(|(&q, d)| dist2(q, p) < 3.0 && d[0] * c + d[1] * s > 0.0);
+            assert_eq!(brute, on_vehicle_lane(set, d, p, c, s));
+        }
+        assert!(!any_within(&[], p, 20.0));
+        assert!(!any_within(&[[f32::NAN, 0.0]], p, 20.0));
     }
 
     #[test]

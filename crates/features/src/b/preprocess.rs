@@ -131,6 +131,33 @@ pub fn mpa_pl(p: [f32; 2], d: [f32; 2]) -> [f32; 7] {
     ]
 }
 
+/// [`mpa_pl`] of the 20 nodes of one polyline, already in the target frame: `p` / `d` are the
+/// x and y rows of the start points and vectors. Written as element-wise loops over the nodes
+/// so that they vectorise; every operation is the scalar one, so the values are identical.
+fn mpa_pl_nodes(p: [[f32; N_PL_NODE]; 2], d: [[f32; N_PL_NODE]; 2]) -> [[f32; N_PL_NODE]; 7] {
+    let eps = f32::EPSILON;
+    let mut f = [[0.0f32; N_PL_NODE]; 7];
+    for k in 0..N_PL_NODE {
+        let (p0, p1, d0, d1) = (p[0][k], p[1][k], d[0][k], d[1][k]);
+        let dd = d0 * d0 + d1 * d1;
+        let u = ((-(p0 * d0 + p1 * d1)) / (dd + eps)).clamp(0.0, 1.0);
+        let q0 = p0 + u * d0;
+        let q1 = p1 + u * d1;
+        let r = (q0 * q0 + q1 * q1).sqrt();
+        let dn = dd.sqrt();
+        let e0 = p0 + d0 - q0;
+        let e1 = p1 + d1 - q1;
+        f[0][k] = r;
+        f[1][k] = q0 / (r + eps);
+        f[2][k] = q1 / (r + eps);
+        f[3][k] = d0 / (dn + eps);
+        f[4][k] = d1 / (dn + eps);
+        f[5][k] = dn;
+        f[6][k] = (e0 * e0 + e1 * e1).sqrt();
+    }
+    f
+}
+
 /// A target frame of stage 2 (float32, as torch computes it).
 #[derive(Debug, Clone, Copy)]
 struct Ref {
@@ -158,7 +185,8 @@ fn agent_attr(out: &mut Vec<f32>, b: &AgentBlock, j: usize, k: usize, r: &Ref) {
     let p = r.point(b.pos[at]);
     let (c, s) = cos_sin(b.yaw_bbox[at] - r.yaw);
     let v = r.vector(b.vel[at]);
-    out.extend_from_slice(&[
+    let mut row = [0.0f32; AGENT_ATTR];
+    row[..9].copy_from_slice(&[
         p[0],
         p[1],
         c,
@@ -169,9 +197,12 @@ fn agent_attr(out: &mut Vec<f32>, b: &AgentBlock, j: usize, k: usize, r: &Ref) {
         b.yaw_rate[at],
         b.acc[at],
     ]);
-    out.extend_from_slice(&b.size[j]);
-    out.extend(b.agent_type[j].iter().map(|&t| f32::from(u8::from(t))));
-    out.extend((0..N_HIST).map(|h| f32::from(u8::from(h == k))));
+    row[9..12].copy_from_slice(&b.size[j]);
+    for (x, &t) in row[12..15].iter_mut().zip(&b.agent_type[j]) {
+        *x = f32::from(u8::from(t));
+    }
+    row[15 + k] = 1.0;
+    out.extend_from_slice(&row);
 }
 
 /// Stage 2 for one packed scene.
@@ -261,15 +292,29 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
         for &m in &maps {
             let m = m as usize;
             let close = d[m] < 3000.0;
+            let (mut lp, mut ld) = ([[0.0f32; N_PL_NODE]; 2], [[0.0f32; N_PL_NODE]; 2]);
             for k in 0..N_PL_NODE {
                 let at = m * N_PL_NODE + k;
                 out.map_valid.push(p.map.valid[at] && close && t_now);
-                let f = mpa_pl(r.point(p.map.pos[at]), r.vector(p.map.dir[at]));
-                out.map_attr.extend_from_slice(&f);
-                out.map_attr
-                    .extend(p.map.pl_type[m].iter().map(|&b| f32::from(u8::from(b))));
-                out.map_attr
-                    .extend((0..N_PL_NODE).map(|h| f32::from(u8::from(h == k))));
+                let q = r.point(p.map.pos[at]);
+                let v = r.vector(p.map.dir[at]);
+                (lp[0][k], lp[1][k], ld[0][k], ld[1][k]) = (q[0], q[1], v[0], v[1]);
+            }
+            let f = mpa_pl_nodes(lp, ld);
+            // [7 pose | 11 type one-hot | 20 node one-hot]
+            let mut row = [0.0f32; MAP_ATTR];
+            for (x, &b) in row[7..18].iter_mut().zip(&p.map.pl_type[m]) {
+                *x = f32::from(u8::from(b));
+            }
+            for k in 0..N_PL_NODE {
+                for (c, fc) in f.iter().enumerate() {
+                    row[c] = fc[k];
+                }
+                if k > 0 {
+                    row[18 + k - 1] = 0.0;
+                }
+                row[18 + k] = 1.0;
+                out.map_attr.extend_from_slice(&row);
             }
         }
         out.sel_map.extend_from_slice(&maps);
@@ -289,11 +334,14 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
                 out.tl_valid
                     .push(tl.stop_valid[at] && d[l] < 1000.0 && t_now);
                 let f = mpa_pl(r.point(tl.stop_pos[at]), r.vector(tl.stop_dir[at]));
-                out.tl_attr.extend_from_slice(&f);
-                out.tl_attr
-                    .extend(tl.stop_state[at].iter().map(|&b| f32::from(u8::from(b))));
-                out.tl_attr
-                    .extend((0..N_HIST).map(|h| f32::from(u8::from(h == k))));
+                // [7 pose | 5 state one-hot | 11 step one-hot]
+                let mut row = [0.0f32; TL_ATTR];
+                row[..7].copy_from_slice(&f);
+                for (x, &b) in row[7..12].iter_mut().zip(&tl.stop_state[at]) {
+                    *x = f32::from(u8::from(b));
+                }
+                row[12 + k] = 1.0;
+                out.tl_attr.extend_from_slice(&row);
             }
             out.sel_tl.extend_from_slice(&lights);
         }

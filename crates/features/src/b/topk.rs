@@ -8,16 +8,20 @@
 
 type Pair = (f64, i64);
 
+/// The comparator "a before b": a > b (largest) or a < b (smallest), NaN first. `NAN = false`
+/// drops the NaN test, which gives the same answers when no value is NaN.
 #[derive(Clone, Copy)]
-struct Cmp {
-    largest: bool,
+struct Cmp<const LARGEST: bool, const NAN: bool>;
+
+trait Less: Copy {
+    fn less(&self, a: &Pair, b: &Pair) -> bool;
 }
 
-impl Cmp {
+impl<const LARGEST: bool, const NAN: bool> Less for Cmp<LARGEST, NAN> {
     #[inline]
     fn less(&self, a: &Pair, b: &Pair) -> bool {
         let (x, y) = (a.0, b.0);
-        (x.is_nan() && !y.is_nan()) || if self.largest { x > y } else { x < y }
+        (NAN && x.is_nan() && !y.is_nan()) || if LARGEST { x > y } else { x < y }
     }
 }
 
@@ -35,34 +39,45 @@ pub fn topk_indices(values: &[f64], k: usize, largest: bool) -> Vec<i64> {
         .enumerate()
         .map(|(i, &v)| (v, i as i64))
         .collect();
-    let c = Cmp { largest };
-    if k * 64 <= n {
-        partial_sort(&mut q, 0, k, n, c);
-    } else {
-        nth_element(&mut q, 0, k - 1, n, c);
-        sort(&mut q, 0, k - 1, c);
+    let nan = values.iter().any(|v| v.is_nan());
+    match (largest, nan) {
+        (true, true) => select(&mut q, k, Cmp::<true, true>),
+        (true, false) => select(&mut q, k, Cmp::<true, false>),
+        (false, true) => select(&mut q, k, Cmp::<false, true>),
+        (false, false) => select(&mut q, k, Cmp::<false, false>),
     }
     q[..k].iter().map(|p| p.1).collect()
+}
+
+/// torch's choice: partial_sort when 64 k <= n, else nth_element + sort of the first k - 1.
+fn select<C: Less>(q: &mut [Pair], k: usize, c: C) {
+    let n = q.len();
+    if k * 64 <= n {
+        partial_sort(q, 0, k, n, c);
+    } else {
+        nth_element(q, 0, k - 1, n, c);
+        sort(q, 0, k - 1, c);
+    }
 }
 
 fn lg(n: usize) -> usize {
     (usize::BITS - 1 - n.leading_zeros()) as usize
 }
 
-fn nth_element(v: &mut [Pair], first: usize, nth: usize, last: usize, c: Cmp) {
+fn nth_element<C: Less>(v: &mut [Pair], first: usize, nth: usize, last: usize, c: C) {
     if first == last || nth == last {
         return;
     }
     introselect(v, first, nth, last, lg(last - first) * 2, c);
 }
 
-fn introselect(
+fn introselect<C: Less>(
     v: &mut [Pair],
     mut first: usize,
     nth: usize,
     mut last: usize,
     mut depth: usize,
-    c: Cmp,
+    c: C,
 ) {
     while last - first > 3 {
         if depth == 0 {
@@ -81,7 +96,7 @@ fn introselect(
     insertion_sort(v, first, last, c);
 }
 
-fn sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
+fn sort<C: Less>(v: &mut [Pair], first: usize, last: usize, c: C) {
     if first != last {
         introsort_loop(v, first, last, lg(last - first) * 2, c);
         final_insertion_sort(v, first, last, c);
@@ -90,7 +105,7 @@ fn sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
 
 const THRESHOLD: usize = 16;
 
-fn introsort_loop(v: &mut [Pair], first: usize, mut last: usize, mut depth: usize, c: Cmp) {
+fn introsort_loop<C: Less>(v: &mut [Pair], first: usize, mut last: usize, mut depth: usize, c: C) {
     while last - first > THRESHOLD {
         if depth == 0 {
             partial_sort(v, first, last, last, c);
@@ -103,7 +118,7 @@ fn introsort_loop(v: &mut [Pair], first: usize, mut last: usize, mut depth: usiz
     }
 }
 
-fn final_insertion_sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
+fn final_insertion_sort<C: Less>(v: &mut [Pair], first: usize, last: usize, c: C) {
     if last - first > THRESHOLD {
         insertion_sort(v, first, first + THRESHOLD, c);
         for i in first + THRESHOLD..last {
@@ -114,7 +129,7 @@ fn final_insertion_sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
     }
 }
 
-fn insertion_sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
+fn insertion_sort<C: Less>(v: &mut [Pair], first: usize, last: usize, c: C) {
     if first == last {
         return;
     }
@@ -129,7 +144,7 @@ fn insertion_sort(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
     }
 }
 
-fn unguarded_linear_insert(v: &mut [Pair], mut last: usize, c: Cmp) {
+fn unguarded_linear_insert<C: Less>(v: &mut [Pair], mut last: usize, c: C) {
     let val = v[last];
     let mut next = last - 1;
     while c.less(&val, &v[next]) {
@@ -140,7 +155,14 @@ fn unguarded_linear_insert(v: &mut [Pair], mut last: usize, c: Cmp) {
     v[last] = val;
 }
 
-fn move_median_to_first(v: &mut [Pair], result: usize, a: usize, b: usize, cc: usize, c: Cmp) {
+fn move_median_to_first<C: Less>(
+    v: &mut [Pair],
+    result: usize,
+    a: usize,
+    b: usize,
+    cc: usize,
+    c: C,
+) {
     if c.less(&v[a], &v[b]) {
         if c.less(&v[b], &v[cc]) {
             v.swap(result, b);
@@ -158,12 +180,12 @@ fn move_median_to_first(v: &mut [Pair], result: usize, a: usize, b: usize, cc: u
     }
 }
 
-fn unguarded_partition(
+fn unguarded_partition<C: Less>(
     v: &mut [Pair],
     mut first: usize,
     mut last: usize,
     pivot: usize,
-    c: Cmp,
+    c: C,
 ) -> usize {
     loop {
         while c.less(&v[first], &v[pivot]) {
@@ -181,13 +203,13 @@ fn unguarded_partition(
     }
 }
 
-fn unguarded_partition_pivot(v: &mut [Pair], first: usize, last: usize, c: Cmp) -> usize {
+fn unguarded_partition_pivot<C: Less>(v: &mut [Pair], first: usize, last: usize, c: C) -> usize {
     let mid = first + (last - first) / 2;
     move_median_to_first(v, first, first + 1, mid, last - 1, c);
     unguarded_partition(v, first + 1, last, first, c)
 }
 
-fn partial_sort(v: &mut [Pair], first: usize, middle: usize, last: usize, c: Cmp) {
+fn partial_sort<C: Less>(v: &mut [Pair], first: usize, middle: usize, last: usize, c: C) {
     heap_select(v, first, middle, last, c);
     // sort_heap
     let mut end = middle;
@@ -197,7 +219,7 @@ fn partial_sort(v: &mut [Pair], first: usize, middle: usize, last: usize, c: Cmp
     }
 }
 
-fn heap_select(v: &mut [Pair], first: usize, middle: usize, last: usize, c: Cmp) {
+fn heap_select<C: Less>(v: &mut [Pair], first: usize, middle: usize, last: usize, c: C) {
     make_heap(v, first, middle, c);
     for i in middle..last {
         if c.less(&v[i], &v[first]) {
@@ -206,7 +228,7 @@ fn heap_select(v: &mut [Pair], first: usize, middle: usize, last: usize, c: Cmp)
     }
 }
 
-fn make_heap(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
+fn make_heap<C: Less>(v: &mut [Pair], first: usize, last: usize, c: C) {
     let len = last - first;
     if len < 2 {
         return;
@@ -222,13 +244,20 @@ fn make_heap(v: &mut [Pair], first: usize, last: usize, c: Cmp) {
     }
 }
 
-fn pop_heap(v: &mut [Pair], first: usize, last: usize, result: usize, c: Cmp) {
+fn pop_heap<C: Less>(v: &mut [Pair], first: usize, last: usize, result: usize, c: C) {
     let value = v[result];
     v[result] = v[first];
     adjust_heap(v, first, 0, last - first, value, c);
 }
 
-fn adjust_heap(v: &mut [Pair], first: usize, mut hole: usize, len: usize, value: Pair, c: Cmp) {
+fn adjust_heap<C: Less>(
+    v: &mut [Pair],
+    first: usize,
+    mut hole: usize,
+    len: usize,
+    value: Pair,
+    c: C,
+) {
     let top = hole;
     let mut second = hole;
     while len >= 2 && second < (len - 1) / 2 {
@@ -277,6 +306,37 @@ mod tests {
         big[17] = f64::NAN;
         let idx = topk_indices(&big, 3, true);
         assert_eq!(idx, vec![17, 199, 198]);
+    }
+
+    #[test]
+    fn nan_free_comparator_gives_the_same_order() {
+        // Many ties, both algorithms (partial_sort for n >= 64 k, nth_element otherwise).
+        for (n, k) in [
+            (1024usize, 128usize),
+            (1024, 8),
+            (64, 48),
+            (40, 24),
+            (64, 8),
+        ] {
+            let vals: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64).collect();
+            let run = |c: &dyn Fn(&mut [Pair])| {
+                let mut q: Vec<Pair> = vals
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &v)| (v, i as i64))
+                    .collect();
+                c(&mut q);
+                q[..k].to_vec()
+            };
+            assert_eq!(
+                run(&|q| select(q, k, Cmp::<false, true>)),
+                run(&|q| select(q, k, Cmp::<false, false>))
+            );
+            assert_eq!(
+                run(&|q| select(q, k, Cmp::<true, true>)),
+                run(&|q| select(q, k, Cmp::<true, false>))
+            );
+        }
     }
 
     #[test]

@@ -3,6 +3,7 @@
 pub mod convert;
 pub mod proto;
 pub mod tf_example;
+mod wire;
 
 use std::path::{Path, PathBuf};
 
@@ -15,7 +16,19 @@ use crate::tfrecord::{Record, RecordReader, RecordWriter};
 pub use convert::{scenario_from_proto, scenario_to_proto};
 
 /// Decodes one TFRecord payload into a [`Scenario`]; `path`/`record` give the error context.
+///
+/// Well-formed records are read directly from the wire format (`wire`); anything that path
+/// does not accept goes through prost and [`scenario_from_proto`], which give the same scene or
+/// the error message.
 pub fn decode_scenario(path: &Path, record: &Record) -> Result<Scenario> {
+    if let Ok(s) = wire::decode(&record.data) {
+        return Ok(s);
+    }
+    decode_scenario_prost(path, record)
+}
+
+/// The prost path of [`decode_scenario`].
+fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
     let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| {
         let hint = if tf_example::ExampleScene::decode(path, record).is_ok() {
             " (the record is a WOMD v1.0 tf.Example: read it as a tf.Example file)"
