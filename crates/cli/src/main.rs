@@ -10,6 +10,12 @@ mod progress;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+/// mimalloc instead of glibc malloc: the CPU backend allocates a fresh buffer per tensor op,
+/// and glibc serves the large ones with mmap/munmap, so every op page-faults its output in
+/// (~9 % of a model-A forward in a profile); mimalloc keeps freed pages for reuse.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 /// RedMotion motion prediction: exact WOMD/AV2 readers, features, networks and metrics.
 #[derive(Parser, Debug)]
 #[command(name = "redmotion", version, about, long_about = None, propagate_version = true)]

@@ -1,6 +1,11 @@
 //! Criterion benchmark: inference latency of both variants for 1, 8 and 64 agents.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+
+/// The allocator the `redmotion` binary uses (see crates/cli/src/main.rs), so both report the
+/// same latency.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use model::bench::{synthetic_a, synthetic_b};
 use model::{ModelAConfig, ModelBConfig, RedMotionA, RedMotionB, to_vec};
 

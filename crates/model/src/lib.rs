@@ -11,6 +11,7 @@ pub mod bench;
 pub mod config;
 pub mod device;
 pub mod error;
+mod host_attention;
 pub mod infer;
 pub mod inputs;
 pub mod loss;

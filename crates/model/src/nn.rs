@@ -220,8 +220,9 @@ pub(crate) fn sdpa_decomposed(
     drop.apply(softmax(s, 3)).matmul(v)
 }
 
-/// Scaled dot-product attention: burn's fused kernel outside autodiff, the decomposed form
-/// under autodiff. Rows without any finite logit give 0 (fused) instead of NaN, so callers
+/// Scaled dot-product attention: outside autodiff our CPU kernel for f32 on the CPU
+/// ([`crate::host_attention`]) or burn's fused kernel (GPUs, reduced precision), the decomposed
+/// form under autodiff. Rows without any finite logit give 0 (fused) instead of NaN, so callers
 /// that must reproduce PyTorch's NaN use [`sdpa_decomposed`].
 /// q: [B, H, Lq, dh], k/v: [B, H, Lk, dh], bias: broadcastable to [B, H, Lq, Lk] -> [B, H, Lq, dh]
 /// `drop` acts on the attention weights (training only; forces the decomposed form).
@@ -234,6 +235,9 @@ pub(crate) fn sdpa(
 ) -> Tensor<4> {
     if q.is_autodiff() || drop.active() {
         return sdpa_decomposed(q, k, v, bias, drop);
+    }
+    if crate::host_attention::applies(&q) {
+        return crate::host_attention::attention(q, k, v, bias);
     }
     tmod::attention(q, k, v, None, bias, AttentionModuleOptions::default())
 }
@@ -280,8 +284,15 @@ impl PackedAttn {
         bias: Option<Tensor<4>>,
         drop: Dropout,
     ) -> Tensor<3> {
-        let qkv = tmod::linear(x, self.in_w.val(), Some(self.in_b.val())).chunk(3, 2);
+        let qkv = tmod::linear(x, self.in_w.val(), Some(self.in_b.val()));
         let h = self.heads;
+        if crate::host_attention::applies(&qkv) && !drop.active() {
+            let d = self.in_w.dims()[0];
+            let o =
+                crate::host_attention::packed_attention(qkv, None, [0, d, 2 * d], h, d / h, bias);
+            return self.out.forward(o);
+        }
+        let qkv = qkv.chunk(3, 2);
         let o = sdpa(
             heads(qkv[0].clone(), h),
             heads(qkv[1].clone(), h),
@@ -316,7 +327,13 @@ impl PackedAttn {
     ) -> Tensor<3> {
         let d = self.in_w.dims()[0];
         let q = self.proj(xq, 0, d);
-        let kv = self.proj(xkv, d, 3 * d).chunk(2, 2);
+        let kv = self.proj(xkv, d, 3 * d);
+        if crate::host_attention::applies(&q) && !exact_nan && !drop.active() {
+            let (h, cols) = (self.heads, [0, 0, d]);
+            let o = crate::host_attention::packed_attention(q, Some(kv), cols, h, d / h, bias);
+            return self.out.forward(o);
+        }
+        let kv = kv.chunk(2, 2);
         let f = if exact_nan { sdpa_decomposed } else { sdpa };
         let o = f(
             heads(q, self.heads),
@@ -408,6 +425,21 @@ impl BlockLocalAttn {
         let xp = pad_tokens(x, s);
         let np = xp.dims()[1];
         let w = np / s;
+        if crate::host_attention::applies(&xp) {
+            let out = crate::host_attention::block_local_attention(
+                self.to_q.forward(xp.clone()),
+                self.to_k.forward(xp.clone()),
+                self.to_v.forward(xp),
+                mask.bias.clone(),
+                s,
+                -1.0,
+            );
+            return if np == n {
+                out
+            } else {
+                out.slice([0..b, 0..n, 0..d])
+            };
+        }
         let q = self.to_q.forward(xp.clone()).reshape([b, w, s, d]);
         let k = look_around(self.to_k.forward(xp.clone()).reshape([b, w, s, d]), -1.0);
         let v = look_around(self.to_v.forward(xp).reshape([b, w, s, d]), -1.0);
@@ -500,6 +532,22 @@ impl LocalMha {
         let xp = pad_tokens(self.norm.forward(x), s);
         let np = xp.dims()[1];
         let w = np / s;
+        if crate::host_attention::applies(&xp) {
+            let out = crate::host_attention::local_mha_attention(
+                self.to_qkv.forward(xp),
+                mask.bias.clone(),
+                h,
+                s,
+                &self.inv_freq,
+                -1.0,
+            );
+            let out = if np == n {
+                out
+            } else {
+                out.slice([0..b, 0..n, 0..d])
+            };
+            return self.to_out.forward(out);
+        }
         let qkv = self.to_qkv.forward(xp).chunk(3, 2);
         let split = |t: Tensor<3>| heads(t, h).reshape([b * h, w, s, dh]);
         let q = split(qkv[0].clone()).mul_scalar(1.0 / (dh as f32).sqrt());
@@ -780,19 +828,27 @@ impl Named for PostNormAttn {
 /// chunk stay in cache instead of streaming a `[rows, hidden]` buffer through memory.
 const FFN_CHUNK_ROWS: usize = 256;
 
-/// Apply a row-wise function to `x` in chunks of [`FFN_CHUNK_ROWS`] rows.
+/// Apply a row-wise function to `x` in chunks of [`FFN_CHUNK_ROWS`] rows; outside autodiff the
+/// chunks run in parallel on the rayon pool (the CPU backend runs elementwise ops on the calling
+/// thread, so this is what uses every core when the batch has a single sample).
 /// x: [B, N, D] -> [B, N, D'] (f maps [r, D] -> [r, D'])
-pub(crate) fn by_row_chunks(x: Tensor<3>, f: impl Fn(Tensor<2>) -> Tensor<2>) -> Tensor<3> {
+pub(crate) fn by_row_chunks(x: Tensor<3>, f: impl Fn(Tensor<2>) -> Tensor<2> + Sync) -> Tensor<3> {
+    use rayon::prelude::*;
     let [b, n, d] = x.dims();
     let rows = b * n;
     let flat = x.reshape([rows, d]);
     let out = if rows <= FFN_CHUNK_ROWS {
         f(flat)
     } else {
-        let parts = (0..rows)
+        let chunks: Vec<Tensor<2>> = (0..rows)
             .step_by(FFN_CHUNK_ROWS)
-            .map(|s| f(flat.clone().narrow(0, s, FFN_CHUNK_ROWS.min(rows - s))))
+            .map(|s| flat.clone().narrow(0, s, FFN_CHUNK_ROWS.min(rows - s)))
             .collect();
+        let parts = if crate::parallel::splittable(&flat) {
+            chunks.into_par_iter().map(&f).collect()
+        } else {
+            chunks.into_iter().map(&f).collect()
+        };
         Tensor::cat(parts, 0)
     };
     let d_out = out.dims()[1];

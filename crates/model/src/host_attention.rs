@@ -1,0 +1,767 @@
+//! Scaled dot-product attention for inference on the CPU, computed on host arrays.
+//!
+//! Why: in burn 0.22's CPU backend the fused attention kernel (`attention_naive`) applies the
+//! scale, mask and bias element by element with branches and calls the scalar libm `expf`;
+//! in a profile of model A at 8 agents that loop and `expf` took ~25 % of the forward, and the
+//! head split/merge (`reshape + swap_dims`), look-around `cat`s and rotary `cat`s of the local
+//! attentions most of the rest of the non-matmul time. Here each (batch, head[, window]) task
+//! reads its rows in place from the packed projections, runs two `gemm` calls around a row
+//! softmax whose loops the compiler vectorises (AVX-512 or AVX2 chosen at run time) with a
+//! polynomial `exp` accurate to ~2 ulp, and tasks run in parallel on the rayon pool.
+//!
+//! - [`attention`]: `[B, H, L, dh]` tensors (model B's dense attentions, tests);
+//! - [`packed_attention`]: heads straight from packed q/kv or qkv projections (`PackedAttn`);
+//! - [`block_local_attention`]: model A's block-local attention (`BlockLocalAttn`);
+//! - [`local_mha_attention`]: model B's rotary exact-window `LocalMHA`.
+//!
+//! Semantics are those of burn's fused kernel (and PyTorch's where they agree): softmax over
+//! the keys of `scale·q·kᵀ + bias`; a row whose logits are all `-inf` gives 0 (PyTorch gives
+//! NaN; callers that need NaN use the decomposed path).
+//!
+//! The one module of the workspace that allows `unsafe` (denied elsewhere): the `gemm` crate's
+//! entry point takes raw pointers and strides, and the vectorised softmax is selected with
+//! `#[target_feature]` after a run-time CPU check. Each use states why it is sound.
+#![allow(unsafe_code)]
+
+use burn::tensor::{DType, Tensor, TensorData};
+use rayon::prelude::*;
+
+/// `true` when the kernels here can run tensors like `q`: f32 on the CPU backend, no autodiff
+/// (training keeps burn's differentiable ops; GPUs keep their fused kernels).
+pub(crate) fn applies<const D: usize>(q: &Tensor<D>) -> bool {
+    !q.is_autodiff() && q.dtype() == DType::F32 && q.device() == crate::cpu()
+}
+
+/// A broadcastable bias `[bb, bh, bq, Lk]` (each of bb, bh, bq is 1 or the full size).
+struct Bias {
+    data: Vec<f32>,
+    dims: [usize; 4],
+}
+
+impl Bias {
+    /// The bias row of (batch b, head h, query i).
+    fn row(&self, b: usize, h: usize, i: usize) -> &[f32] {
+        let [bb, bh, bq, lk] = self.dims;
+        let pick = |x: usize, n: usize| if n == 1 { 0 } else { x };
+        let r = (pick(b, bb) * bh + pick(h, bh)) * bq + pick(i, bq);
+        &self.data[r * lk..(r + 1) * lk]
+    }
+}
+
+fn host(t: Tensor<4>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("attention inputs are f32 (checked by `applies`)")
+}
+
+/// Scaled dot-product attention of f32 CPU tensors (check [`applies`] first).
+/// q: [B, H, Lq, dh], k: [B, H, Lk, dh], v: [B, H, Lk, dv],
+/// bias: broadcastable to [B, H, Lq, Lk] -> [B, H, Lq, dv]
+pub(crate) fn attention(
+    q: Tensor<4>,
+    k: Tensor<4>,
+    v: Tensor<4>,
+    bias: Option<Tensor<4>>,
+) -> Tensor<4> {
+    let device = q.device();
+    let [b, h, lq, dh] = q.dims();
+    let lk = k.dims()[2];
+    let dv = v.dims()[3];
+    let bias = bias.map(|t| {
+        let dims = t.dims();
+        let bias = Bias {
+            data: host(t),
+            dims,
+        };
+        debug_assert_eq!(dims[3], lk);
+        bias
+    });
+    let (q, k, v) = (host(q), host(k), host(v));
+    let scale = 1.0 / (dh as f32).sqrt();
+    let mut out = vec![0f32; b * h * lq * dv];
+    if lq * dv > 0 {
+        out.par_chunks_mut(lq * dv).enumerate().for_each_init(
+            || vec![0f32; lq * lk],
+            |scores, (pair, o)| {
+                let (bi, hi) = (pair / h, pair % h);
+                let qs = &q[pair * lq * dh..(pair + 1) * lq * dh];
+                let ks = &k[pair * lk * dh..(pair + 1) * lk * dh];
+                let vs = &v[pair * lk * dv..(pair + 1) * lk * dv];
+                let bias_row = |i| bias.as_ref().map(|bs| bs.row(bi, hi, i));
+                let (qm, km, vm) = (
+                    Mat::dense(qs, lq, dh),
+                    Mat::dense(ks, lk, dh),
+                    Mat::dense(vs, lk, dv),
+                );
+                head(qm, km, vm, o, scores, scale, bias_row, BiasMode::Add);
+            },
+        );
+    }
+    Tensor::<4>::from_data(TensorData::new(out, [b, h, lq, dv]), &device)
+}
+
+/// Model A's block-local attention for inference (see [`crate::nn::BlockLocalAttn`]): windows of
+/// `s` queries attend to the `3s` keys of their own and both neighbouring windows, keys and
+/// values outside the sequence are `pad`, logits are `scale·q·kᵀ * keep + bias` with the
+/// `masked_fill`-form mask. The look-around keys are gathered per window instead of
+/// materialising the `[B, W, 3s, D]` copies.
+/// q, k, v: [B, N, D] (N a multiple of `s`), mask_bias: [B, N/s, 1, 3s] -> [B, N, D]
+pub(crate) fn block_local_attention(
+    q: Tensor<3>,
+    k: Tensor<3>,
+    v: Tensor<3>,
+    mask_bias: Tensor<4>,
+    s: usize,
+    pad: f32,
+) -> Tensor<3> {
+    let device = q.device();
+    let [b, n, d] = q.dims();
+    let w = n / s;
+    debug_assert_eq!(w * s, n);
+    debug_assert_eq!(mask_bias.dims(), [b, w, 1, 3 * s]);
+    let mask = host(mask_bias);
+    let (q, k, v) = (host3(q), host3(k), host3(v));
+    let scale = 1.0 / (d as f32).sqrt();
+    let mut out = vec![0f32; b * n * d];
+    out.par_chunks_mut(s * d).enumerate().for_each_init(
+        || {
+            (
+                vec![0f32; 3 * s * d],
+                vec![0f32; 3 * s * d],
+                vec![0f32; s * 3 * s],
+            )
+        },
+        |(ks, vs, scores), (win, o)| {
+            let (bi, wi) = (win / w, win % w);
+            for part in 0..3 {
+                let dst = part * s * d..(part + 1) * s * d;
+                match (wi + part).checked_sub(1).filter(|&src| src < w) {
+                    Some(src) => {
+                        let from = (bi * n + src * s) * d..(bi * n + (src + 1) * s) * d;
+                        ks[dst.clone()].copy_from_slice(&k[from.clone()]);
+                        vs[dst].copy_from_slice(&v[from]);
+                    }
+                    None => {
+                        ks[dst.clone()].fill(pad);
+                        vs[dst].fill(pad);
+                    }
+                }
+            }
+            let qs = &q[win * s * d..(win + 1) * s * d];
+            let row = &mask[win * 3 * s..(win + 1) * 3 * s];
+            let (qm, km, vm) = (
+                Mat::dense(qs, s, d),
+                Mat::dense(ks, 3 * s, d),
+                Mat::dense(vs, 3 * s, d),
+            );
+            head(
+                qm,
+                km,
+                vm,
+                o,
+                scores,
+                scale,
+                |_| Some(row),
+                BiasMode::Replace,
+            );
+        },
+    );
+    Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
+}
+
+/// Multi-head attention straight from packed projections, for inference: head `h` of the
+/// queries is columns `q_col + h·dh ..` of `q`, its keys and values columns `k_col + h·dh ..`
+/// and `v_col + h·dh ..` of `kv` (`kv = None`: the same tensor as `q`, self-attention with a
+/// packed qkv). Reading the heads in place avoids the split/merge copies of
+/// `reshape + swap_dims`.
+/// q: [B, Lq, Cq], kv: [B, Lk, Ckv], bias: broadcastable to [B, H, Lq, Lk] -> [B, Lq, H·dh]
+pub(crate) fn packed_attention(
+    q: Tensor<3>,
+    kv: Option<Tensor<3>>,
+    [q_col, k_col, v_col]: [usize; 3],
+    heads: usize,
+    dh: usize,
+    bias: Option<Tensor<4>>,
+) -> Tensor<3> {
+    let device = q.device();
+    let [b, lq, cq] = q.dims();
+    let qh = host3(q);
+    let (kvh, lk, ckv) = match kv {
+        Some(t) => {
+            let [_, lk, c] = t.dims();
+            (Some(host3(t)), lk, c)
+        }
+        None => (None, lq, cq),
+    };
+    let kv_data: &[f32] = kvh.as_deref().unwrap_or(&qh);
+    let bias = bias.map(|t| {
+        let dims = t.dims();
+        Bias {
+            data: host(t),
+            dims,
+        }
+    });
+    let scale = 1.0 / (dh as f32).sqrt();
+    // [B, H, Lq, dh] per pair in parallel, then merged into [B, Lq, H·dh].
+    let mut per_head = vec![0f32; b * heads * lq * dh];
+    if lq * dh > 0 {
+        per_head.par_chunks_mut(lq * dh).enumerate().for_each_init(
+            || vec![0f32; lq * lk],
+            |scores, (pair, o)| {
+                let (bi, hi) = (pair / heads, pair % heads);
+                let qm = Mat::strided(&qh, bi * lq * cq + q_col + hi * dh, cq, lq, dh);
+                let base = bi * lk * ckv + hi * dh;
+                let km = Mat::strided(kv_data, base + k_col, ckv, lk, dh);
+                let vm = Mat::strided(kv_data, base + v_col, ckv, lk, dh);
+                let bias_row = |i| bias.as_ref().map(|bs| bs.row(bi, hi, i));
+                head(qm, km, vm, o, scores, scale, bias_row, BiasMode::Add);
+            },
+        );
+    }
+    let d = heads * dh;
+    let mut out = vec![0f32; b * lq * d];
+    for (pair, o) in per_head.chunks_exact(lq * dh.max(1)).enumerate() {
+        let (bi, hi) = (pair / heads, pair % heads);
+        for i in 0..lq {
+            let dst = (bi * lq + i) * d + hi * dh;
+            out[dst..dst + dh].copy_from_slice(&o[i * dh..(i + 1) * dh]);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(out, [b, lq, d]), &device)
+}
+
+/// Model B's `LocalMHA` attention for inference (see [`crate::nn::LocalMha`]): `heads` heads of
+/// width dh, windows of `s` queries over the `3s` look-around keys, rotary embedding with
+/// window-local positions (keys 0..3s, queries 2s..3s: the library's offset) applied after the
+/// look-around (so the `pad` rows outside the sequence are rotated too), queries scaled by
+/// 1/√dh before the rotation, `masked_fill`-form exact-window mask.
+/// qkv: [B, N, 3·H·dh] (N a multiple of `s`), mask_bias: [B, 1, N/s, s, 3s],
+/// inv_freq: [dh/2] -> [B, N, H·dh]
+pub(crate) fn local_mha_attention(
+    qkv: Tensor<3>,
+    mask_bias: Tensor<5>,
+    heads: usize,
+    s: usize,
+    inv_freq: &[f32],
+    pad: f32,
+) -> Tensor<3> {
+    let device = qkv.device();
+    let [b, n, c3] = qkv.dims();
+    let d = c3 / 3;
+    let dh = d / heads;
+    let half = dh / 2;
+    let w = n / s;
+    debug_assert_eq!(w * s, n);
+    debug_assert_eq!(inv_freq.len(), half);
+    debug_assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s]);
+    let mask = host5(mask_bias);
+    let x = host3(qkv);
+    // cos/sin for window positions 0..3s, [3s, dh] (both halves use the same frequencies)
+    let (mut cos, mut sin) = (vec![0f32; 3 * s * dh], vec![0f32; 3 * s * dh]);
+    for t in 0..3 * s {
+        for c in 0..dh {
+            let a = t as f32 * inv_freq[c % half.max(1)];
+            cos[t * dh + c] = a.cos();
+            sin[t * dh + c] = a.sin();
+        }
+    }
+    let rotate = |rows: &mut [f32], first_pos: usize| {
+        for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
+            let t = first_pos + r;
+            let (cs, sn) = (&cos[t * dh..(t + 1) * dh], &sin[t * dh..(t + 1) * dh]);
+            let mut rot = [0f32; 256];
+            let rot = &mut rot[..dh];
+            for c in 0..half {
+                rot[c] = -row[half + c];
+                rot[half + c] = row[c];
+            }
+            for c in 0..dh {
+                row[c] = row[c] * cs[c] + rot[c] * sn[c];
+            }
+        }
+    };
+    assert!(dh <= 256, "head width {dh} > 256");
+    let scale = 1.0 / (dh as f32).sqrt();
+    // one task per (batch, head, window) -> [B, H, N, dh], merged afterwards
+    let mut per_head = vec![0f32; b * heads * n * dh];
+    per_head.par_chunks_mut(s * dh).enumerate().for_each_init(
+        || {
+            (
+                vec![0f32; s * dh],
+                vec![0f32; 3 * s * dh],
+                vec![0f32; 3 * s * dh],
+                vec![0f32; s * 3 * s],
+            )
+        },
+        |(qs, ks, vs, scores), (task, o)| {
+            let (bh, wi) = (task / w, task % w);
+            let (bi, hi) = (bh / heads, bh % heads);
+            let col = |which: usize| which * d + hi * dh;
+            let token = |t: usize| (bi * n + t) * c3;
+            for i in 0..s {
+                let src = token(wi * s + i) + col(0);
+                for c in 0..dh {
+                    qs[i * dh + c] = x[src + c] * scale;
+                }
+            }
+            for part in 0..3 {
+                let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
+                for i in 0..s {
+                    let dst = (part * s + i) * dh..(part * s + i + 1) * dh;
+                    match src_win {
+                        Some(sw) => {
+                            let t = token(sw * s + i);
+                            ks[dst.clone()].copy_from_slice(&x[t + col(1)..t + col(1) + dh]);
+                            vs[dst].copy_from_slice(&x[t + col(2)..t + col(2) + dh]);
+                        }
+                        None => {
+                            ks[dst.clone()].fill(pad);
+                            vs[dst].fill(pad);
+                        }
+                    }
+                }
+            }
+            rotate(qs, 2 * s);
+            rotate(ks, 0);
+            let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
+            let (qm, km, vm) = (
+                Mat::dense(qs, s, dh),
+                Mat::dense(ks, 3 * s, dh),
+                Mat::dense(vs, 3 * s, dh),
+            );
+            let bias_row = |i: usize| Some(&rows[i * 3 * s..(i + 1) * 3 * s]);
+            head(qm, km, vm, o, scores, 1.0, bias_row, BiasMode::Replace);
+        },
+    );
+    let mut out = vec![0f32; b * n * d];
+    for (bh, o) in per_head.chunks_exact(n * dh).enumerate() {
+        let (bi, hi) = (bh / heads, bh % heads);
+        for t in 0..n {
+            let dst = (bi * n + t) * d + hi * dh;
+            out[dst..dst + dh].copy_from_slice(&o[t * dh..(t + 1) * dh]);
+        }
+    }
+    Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
+}
+
+fn host5(t: Tensor<5>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("attention inputs are f32 (checked by `applies`)")
+}
+
+fn host3(t: Tensor<3>) -> Vec<f32> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .expect("attention inputs are f32 (checked by `applies`)")
+}
+
+/// A row-major matrix inside a slice: `rows` rows of `cols` values, row `i` starting at
+/// `data[off + i·rs]` (`rs >= cols`; heads of a packed projection are column blocks of it).
+#[derive(Clone, Copy)]
+struct Mat<'a> {
+    data: &'a [f32],
+    off: usize,
+    rs: usize,
+    rows: usize,
+    cols: usize,
+}
+
+impl<'a> Mat<'a> {
+    /// A contiguous `[rows, cols]` matrix.
+    fn dense(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Self::strided(data, 0, cols, rows, cols)
+    }
+
+    /// Panics (a bug, not bad input) unless every element lies inside `data`: this is what
+    /// makes the raw-pointer `gemm` calls sound.
+    fn strided(data: &'a [f32], off: usize, rs: usize, rows: usize, cols: usize) -> Self {
+        assert!(cols <= rs || rows <= 1, "row stride {rs} < {cols} columns");
+        assert!(
+            rows == 0 || cols == 0 || off + (rows - 1) * rs + cols <= data.len(),
+            "matrix [{rows}, {cols}] at {off} (row stride {rs}) exceeds {} values",
+            data.len()
+        );
+        Self {
+            data,
+            off,
+            rs,
+            rows,
+            cols,
+        }
+    }
+
+    fn ptr(&self) -> *const f32 {
+        self.data[self.off..].as_ptr()
+    }
+}
+
+/// One (batch, head) pair: o = softmax(scale·q·kᵀ ⊕ bias)·v.
+/// q: [Lq, dh], k: [Lk, dh], v: [Lk, dv], o: [Lq, dv] (dense), scores: scratch >= [Lq, Lk]
+#[allow(clippy::too_many_arguments)]
+fn head<'a>(
+    q: Mat,
+    k: Mat,
+    v: Mat,
+    o: &mut [f32],
+    scores: &mut [f32],
+    scale: f32,
+    bias_row: impl Fn(usize) -> Option<&'a [f32]>,
+    mode: BiasMode,
+) {
+    let (lq, dh, lk, dv) = (q.rows, q.cols, k.rows, v.cols);
+    assert!(k.cols == dh && v.rows == lk, "q/k/v shapes disagree");
+    assert!(
+        scores.len() >= lq * lk && o.len() >= lq * dv,
+        "scratch too small"
+    );
+    if lq == 0 || dv == 0 {
+        return;
+    }
+    // SAFETY: `Mat::strided` checked that q, k, v lie inside their slices; scores and o were
+    // checked just above; the strides below are exactly those matrices' layouts.
+    unsafe {
+        // scores = scale · q kᵀ
+        gemm::gemm(
+            lq,
+            lk,
+            dh,
+            scores.as_mut_ptr(),
+            1,
+            lk as isize,
+            false,
+            q.ptr(),
+            1,
+            q.rs as isize,
+            k.ptr(),
+            k.rs as isize,
+            1,
+            0.0,
+            scale,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+    for i in 0..lq {
+        softmax_row(&mut scores[i * lk..(i + 1) * lk], bias_row(i), mode);
+    }
+    // SAFETY: as above.
+    unsafe {
+        // o = p v
+        gemm::gemm(
+            lq,
+            dv,
+            lk,
+            o.as_mut_ptr(),
+            1,
+            dv as isize,
+            false,
+            scores.as_ptr(),
+            1,
+            lk as isize,
+            v.ptr(),
+            1,
+            v.rs as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+/// How a bias row enters the logits.
+#[derive(Clone, Copy, PartialEq)]
+enum BiasMode {
+    /// logit + bias (attention masks and relative biases).
+    Add,
+    /// bias where it is non-zero, else the logit: `logit * keep + bias` with keep = (bias == 0),
+    /// the `masked_fill` form of model A's block-local mask ([`crate::masks::LocalMask`]).
+    Replace,
+}
+
+/// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0.
+fn softmax_row(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the enabled features (checked just above).
+            return unsafe { softmax_row_avx512(row, bias, mode) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: as above.
+            return unsafe { softmax_row_avx2(row, bias, mode) };
+        }
+    }
+    softmax_row_portable(row, bias, mode);
+}
+
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn softmax_row_avx512(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+    softmax_row_portable(row, bias, mode)
+}
+
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn softmax_row_avx2(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+    softmax_row_portable(row, bias, mode)
+}
+
+/// The softmax body, inlined into each target-feature wrapper so it is vectorised for it.
+/// Reductions run over [`LANES`] independent accumulators: float max/sum folds are not
+/// reassociated by the compiler, so a plain fold would stay scalar.
+#[inline(always)]
+fn softmax_row_portable(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+    match (bias, mode) {
+        (Some(b), BiasMode::Add) => {
+            for (s, &x) in row.iter_mut().zip(b) {
+                *s += x;
+            }
+        }
+        (Some(b), BiasMode::Replace) => {
+            for (s, &x) in row.iter_mut().zip(b) {
+                *s = if x == 0.0 { *s } else { x };
+            }
+        }
+        (None, _) => {}
+    }
+    let mut lanes = [f32::NEG_INFINITY; LANES];
+    let mut chunks = row.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (m, &x) in lanes.iter_mut().zip(c) {
+            *m = if x > *m { x } else { *m };
+        }
+    }
+    let max = chunks
+        .remainder()
+        .iter()
+        .chain(&lanes)
+        .fold(f32::NEG_INFINITY, |m, &x| if x > m { x } else { m });
+    if max == f32::NEG_INFINITY {
+        row.fill(0.0);
+        return;
+    }
+    for s in row.iter_mut() {
+        *s = exp(*s - max);
+    }
+    let mut sums = [0f32; LANES];
+    let mut chunks = row.chunks_exact(LANES);
+    for c in &mut chunks {
+        for (a, &x) in sums.iter_mut().zip(c) {
+            *a += x;
+        }
+    }
+    let sum: f32 = chunks.remainder().iter().sum::<f32>() + sums.iter().sum::<f32>();
+    let inv = 1.0 / sum;
+    for s in row.iter_mut() {
+        *s *= inv;
+    }
+}
+
+/// Accumulators of the row reductions (one AVX-512 register of f32).
+const LANES: usize = 16;
+
+/// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
+/// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
+/// Below -87 (where e^x leaves the normal range) the result is 0.
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 split so that n·LN2_HI is exact for |n| < 2^11.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // Adding and subtracting 1.5·2^23 rounds to the nearest integer (vectorises; no call).
+    const ROUND: f32 = 12_582_912.0;
+    let xc = x.max(-87.0);
+    let t = xc * LOG2E + ROUND;
+    let n = t - ROUND;
+    // t's mantissa holds n: its bits are those of ROUND plus n (|n| < 2^22). Reading the
+    // integer this way keeps the conversion vectorised (`n as i32` saturates and is not).
+    let ni = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    // Coefficients as products: a division by a constant is not turned into a multiplication.
+    const C: [f32; 8] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+    ];
+    let p = C[0]
+        + r * (C[1] + r * (C[2] + r * (C[3] + r * (C[4] + r * (C[5] + r * (C[6] + r * C[7]))))));
+    let scale = f32::from_bits(((ni + 127) as u32) << 23);
+    if x < -87.0 { 0.0 } else { p * scale }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_is_within_a_few_ulp_of_libm_on_the_softmax_range() {
+        let mut worst = 0f64;
+        let mut x = -87.0f32;
+        while x <= 0.0 {
+            let (got, want) = (exp(x) as f64, (x as f64).exp());
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.0137;
+        }
+        assert!(worst < 4.0 * f32::EPSILON as f64, "relative error {worst}");
+        assert_eq!(exp(0.0), 1.0);
+        assert_eq!(exp(-100.0), 0.0);
+        assert_eq!(exp(f32::NEG_INFINITY), 0.0);
+    }
+
+    #[test]
+    fn matches_the_decomposed_attention_with_broadcast_bias_and_dead_rows() {
+        let device = crate::cpu();
+        let (b, h, lq, lk, dh, dv) = (2, 3, 5, 7, 4, 6);
+        let data = |n: usize, seed: f32| -> Vec<f32> {
+            (0..n)
+                .map(|i| (i as f32 * 0.37 + seed).sin() * 2.0)
+                .collect()
+        };
+        let t = |v: Vec<f32>, s: [usize; 4]| Tensor::<4>::from_data(TensorData::new(v, s), &device);
+        let q = t(data(b * h * lq * dh, 0.1), [b, h, lq, dh]);
+        let k = t(data(b * h * lk * dh, 0.2), [b, h, lk, dh]);
+        let v = t(data(b * h * lk * dv, 0.3), [b, h, lk, dv]);
+        // [B, 1, 1, Lk] key padding (the models' masks), with -inf on the last batch's keys
+        // except one, and [1, H, Lq, Lk] relative bias.
+        let mut pad = vec![0f32; b * lk];
+        for j in 3..lk {
+            pad[lk + j] = -65504.0;
+        }
+        for shape_bias in [
+            t(pad.clone(), [b, 1, 1, lk]),
+            t(data(h * lq * lk, 0.4), [1, h, lq, lk]),
+        ] {
+            assert!(applies(&q));
+            let got = attention(q.clone(), k.clone(), v.clone(), Some(shape_bias.clone()));
+            let want = crate::nn::sdpa_decomposed(
+                q.clone(),
+                k.clone(),
+                v.clone(),
+                Some(shape_bias),
+                Default::default(),
+            );
+            let (g, w) = (crate::to_vec(got), crate::to_vec(want));
+            let worst = g
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0f32, f32::max);
+            assert!(worst < 1e-5, "max |diff| {worst}");
+        }
+        // all keys -inf: 0, like burn's fused kernel
+        let dead = t(vec![f32::NEG_INFINITY; b * lk], [b, 1, 1, lk]);
+        let out = crate::to_vec(attention(q, k, v, Some(dead)));
+        assert!(out.iter().all(|&x| x == 0.0));
+    }
+
+    fn max_diff(a: Vec<f32>, b: Vec<f32>) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0f32, f32::max)
+    }
+
+    fn wave(n: usize, seed: f32) -> Vec<f32> {
+        (0..n)
+            .map(|i| (i as f32 * 0.37 + seed).sin() * 2.0)
+            .collect()
+    }
+
+    #[test]
+    fn packed_heads_match_split_heads_for_self_and_cross_attention() {
+        let device = crate::cpu();
+        let (b, lq, lk, h, dh) = (2, 5, 9, 4, 3);
+        let d = h * dh;
+        let t3 =
+            |v: Vec<f32>, s: [usize; 3]| Tensor::<3>::from_data(TensorData::new(v, s), &device);
+        let split = |x: Tensor<3>| {
+            let [b, l, d] = x.dims();
+            x.reshape([b, l, h, d / h]).swap_dims(1, 2)
+        };
+        let merge = |x: Tensor<4>| x.swap_dims(1, 2).reshape([b, lq, d]);
+        let mut pad = vec![0f32; b * lk];
+        pad[lk + 7] = -65504.0;
+        let bias = Tensor::<4>::from_data(TensorData::new(pad, [b, 1, 1, lk]), &device);
+        // cross: q [B, Lq, D], kv [B, Lk, 2D]
+        let q = t3(wave(b * lq * d, 0.1), [b, lq, d]);
+        let kv = t3(wave(b * lk * 2 * d, 0.2), [b, lk, 2 * d]);
+        let got = packed_attention(
+            q.clone(),
+            Some(kv.clone()),
+            [0, 0, d],
+            h,
+            dh,
+            Some(bias.clone()),
+        );
+        let parts = kv.chunk(2, 2);
+        let want = crate::nn::sdpa_decomposed(
+            split(q),
+            split(parts[0].clone()),
+            split(parts[1].clone()),
+            Some(bias),
+            Default::default(),
+        );
+        assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
+        // self: packed qkv [B, L, 3D]
+        let qkv = t3(wave(b * lq * 3 * d, 0.3), [b, lq, 3 * d]);
+        let got = packed_attention(qkv.clone(), None, [0, d, 2 * d], h, dh, None);
+        let p = qkv.chunk(3, 2);
+        let want = crate::nn::sdpa_decomposed(
+            split(p[0].clone()),
+            split(p[1].clone()),
+            split(p[2].clone()),
+            None,
+            Default::default(),
+        );
+        assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
+    }
+
+    #[test]
+    fn block_local_windows_match_the_look_around_form() {
+        let device = crate::cpu();
+        let (b, n, s, d) = (2, 5 * 4, 4, 6);
+        let mut valid = vec![true; b * n];
+        // padding at the end of the second row, and a whole window of padding
+        for v in &mut valid[b * n - 9..] {
+            *v = false;
+        }
+        let t3 = |v: Vec<f32>| Tensor::<3>::from_data(TensorData::new(v, [b, n, d]), &device);
+        let (q, k, v) = (
+            t3(wave(b * n * d, 0.5)),
+            t3(wave(b * n * d, 0.6)),
+            t3(wave(b * n * d, 0.7)),
+        );
+        let mask = crate::masks::block_local_mask(&valid, b, n, s, &device);
+        let got =
+            block_local_attention(q.clone(), k.clone(), v.clone(), mask.bias.clone(), s, -1.0);
+        // the tensor form of crate::nn::BlockLocalAttn
+        let w = n / s;
+        let q4 = q.reshape([b, w, s, d]);
+        let k4 = crate::nn::look_around(k.reshape([b, w, s, d]), -1.0);
+        let v4 = crate::nn::look_around(v.reshape([b, w, s, d]), -1.0);
+        let scale = 1.0 / (d as f32).sqrt();
+        let sim = q4.mul_scalar(scale).matmul(k4.swap_dims(2, 3)) * mask.keep + mask.bias;
+        let want = burn::tensor::activation::softmax(sim, 3)
+            .matmul(v4)
+            .reshape([b, n, d]);
+        assert!(max_diff(crate::to_vec(got), crate::to_vec(want)) < 1e-5);
+    }
+}
