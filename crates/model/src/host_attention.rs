@@ -552,7 +552,7 @@ fn softmax_row_portable(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
         return;
     }
     for s in row.iter_mut() {
-        *s = exp(*s - max);
+        *s = crate::host_math::exp(*s - max);
     }
     let mut sums = [0f32; LANES];
     let mut chunks = row.chunks_exact(LANES);
@@ -571,59 +571,9 @@ fn softmax_row_portable(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
 /// Accumulators of the row reductions (one AVX-512 register of f32).
 const LANES: usize = 16;
 
-/// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
-/// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
-/// Below -87 (where e^x leaves the normal range) the result is 0.
-#[inline(always)]
-pub(crate) fn exp(x: f32) -> f32 {
-    const LOG2E: f32 = std::f32::consts::LOG2_E;
-    // ln 2 split so that n·LN2_HI is exact for |n| < 2^11.
-    const LN2_HI: f32 = 0.693_145_75;
-    const LN2_LO: f32 = 1.428_606_8e-6;
-    // Adding and subtracting 1.5·2^23 rounds to the nearest integer (vectorises; no call).
-    const ROUND: f32 = 12_582_912.0;
-    let xc = x.max(-87.0);
-    let t = xc * LOG2E + ROUND;
-    let n = t - ROUND;
-    // t's mantissa holds n: its bits are those of ROUND plus n (|n| < 2^22). Reading the
-    // integer this way keeps the conversion vectorised (`n as i32` saturates and is not).
-    let ni = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
-    let r = (xc - n * LN2_HI) - n * LN2_LO;
-    // Coefficients as products: a division by a constant is not turned into a multiplication.
-    const C: [f32; 8] = [
-        1.0,
-        1.0,
-        1.0 / 2.0,
-        1.0 / 6.0,
-        1.0 / 24.0,
-        1.0 / 120.0,
-        1.0 / 720.0,
-        1.0 / 5040.0,
-    ];
-    let p = C[0]
-        + r * (C[1] + r * (C[2] + r * (C[3] + r * (C[4] + r * (C[5] + r * (C[6] + r * C[7]))))));
-    let scale = f32::from_bits(((ni + 127) as u32) << 23);
-    if x < -87.0 { 0.0 } else { p * scale }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn exp_is_within_a_few_ulp_of_libm_on_the_softmax_range() {
-        let mut worst = 0f64;
-        let mut x = -87.0f32;
-        while x <= 0.0 {
-            let (got, want) = (exp(x) as f64, (x as f64).exp());
-            worst = worst.max(((got - want) / want).abs());
-            x += 0.0137;
-        }
-        assert!(worst < 4.0 * f32::EPSILON as f64, "relative error {worst}");
-        assert_eq!(exp(0.0), 1.0);
-        assert_eq!(exp(-100.0), 0.0);
-        assert_eq!(exp(f32::NEG_INFINITY), 0.0);
-    }
 
     #[test]
     fn matches_the_decomposed_attention_with_broadcast_bias_and_dead_rows() {

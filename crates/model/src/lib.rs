@@ -12,6 +12,7 @@ pub mod config;
 pub mod device;
 pub mod error;
 mod host_attention;
+mod host_math;
 pub mod infer;
 pub mod inputs;
 pub mod loss;

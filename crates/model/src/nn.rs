@@ -615,9 +615,17 @@ impl GegluFfn {
         let wx = w.clone().slice([0..d, 0..f]);
         let wg = w.slice([0..d, f..two_f]);
         by_row_chunks(x, |x| {
-            let g =
-                tmod::linear(x.clone(), wx.clone(), None) * gelu(tmod::linear(x, wg.clone(), None));
-            self.l2.forward(drop.apply(g))
+            let a = tmod::linear(x.clone(), wx.clone(), None);
+            let g = tmod::linear(x, wg.clone(), None);
+            let gated = if crate::host_attention::applies(&a) && !drop.active() {
+                let (dims, device) = (a.dims(), a.device());
+                let mut av = crate::to_vec(a);
+                crate::host_math::geglu_in_place(&mut av, &crate::to_vec(g));
+                Tensor::<2>::from_data(TensorData::new(av, dims), &device)
+            } else {
+                drop.apply(a * gelu(g))
+            };
+            self.l2.forward(gated)
         })
     }
 }

@@ -1,0 +1,190 @@
+//! Vectorisable f32 elementary functions for the CPU inference kernels, and the GEGLU gating
+//! built on them.
+//!
+//! burn 0.22's CPU backend evaluates `exp` and `erf` (inside GELU) with scalar libm calls; in a
+//! profile of model B at one agent GELU alone took ~15 % of the forward. The functions here are
+//! branch-free polynomial forms that the compiler vectorises inside the `#[target_feature]`
+//! wrappers (AVX-512 or AVX2, chosen at run time).
+//!
+//! Allows `unsafe` (denied elsewhere in the workspace) only to call those wrappers after the
+//! run-time CPU check.
+#![allow(unsafe_code)]
+
+/// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
+/// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
+/// Below -87 (where e^x leaves the normal range) the result is 0.
+#[inline(always)]
+pub(crate) fn exp(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 split so that n·LN2_HI is exact for |n| < 2^11.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // Adding and subtracting 1.5·2^23 rounds to the nearest integer (vectorises; no call).
+    const ROUND: f32 = 12_582_912.0;
+    let xc = x.max(-87.0);
+    let t = xc * LOG2E + ROUND;
+    let n = t - ROUND;
+    // t's mantissa holds n: its bits are those of ROUND plus n (|n| < 2^22). Reading the
+    // integer this way keeps the conversion vectorised (`n as i32` saturates and is not).
+    let ni = (t.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    let r = (xc - n * LN2_HI) - n * LN2_LO;
+    // Coefficients as products: a division by a constant is not turned into a multiplication.
+    const C: [f32; 8] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+    ];
+    let p = C[0]
+        + r * (C[1] + r * (C[2] + r * (C[3] + r * (C[4] + r * (C[5] + r * (C[6] + r * C[7]))))));
+    let scale = f32::from_bits(((ni + 127) as u32) << 23);
+    if x < -87.0 { 0.0 } else { p * scale }
+}
+
+/// erfc(a) for a >= 0 with relative error < 1e-7: t·e^(−a² + P(t)), t = 1 / (1 + a/2), P of
+/// degree 9 fitted by us (least squares on Chebyshev nodes in t for a in [0, 9], mpmath at 40
+/// digits; measured max relative error 6.8e-8 with these f32 coefficients). Beyond a ≈ 9.3 the
+/// exponent leaves the f32 range and the result is 0, as erfc itself is in f32.
+#[inline(always)]
+fn erfc_nonneg(a: f32) -> f32 {
+    const P: [f32; 10] = [
+        -1.265_415_1,
+        0.997_978_33,
+        0.392_154_96,
+        0.008_687_084_5,
+        0.076_345_518,
+        -0.219_760_45,
+        -0.529_553_3,
+        1.032_769_9,
+        -0.628_631_7,
+        0.135_424_72,
+    ];
+    let t = 1.0 / (1.0 + 0.5 * a);
+    let mut p = P[9];
+    for &c in P[..9].iter().rev() {
+        p = p * t + c;
+    }
+    t * exp(p - a * a)
+}
+
+/// GELU with the exact erf form, `0.5·x·(1 + erf(x/√2))` (PyTorch's default), written as
+/// `0.5·x·erfc(−x/√2)` so that both tails keep their relative accuracy.
+#[inline(always)]
+pub(crate) fn gelu(x: f32) -> f32 {
+    let z = x * std::f32::consts::FRAC_1_SQRT_2;
+    let c = erfc_nonneg(z.abs());
+    let one_plus_erf = if z >= 0.0 { 2.0 - c } else { c };
+    0.5 * x * one_plus_erf
+}
+
+/// In place: `a[i] *= gelu(g[i])` (the GEGLU gating of model B's feed-forward).
+pub(crate) fn geglu_in_place(a: &mut [f32], g: &[f32]) {
+    assert_eq!(a.len(), g.len(), "GEGLU halves differ in length");
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports the enabled features (checked just above).
+            return unsafe { geglu_avx512(a, g) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: as above.
+            return unsafe { geglu_avx2(a, g) };
+        }
+    }
+    geglu_portable(a, g);
+}
+
+/// # Safety
+/// The CPU must support AVX-512F, AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx2,fma")]
+unsafe fn geglu_avx512(a: &mut [f32], g: &[f32]) {
+    geglu_portable(a, g)
+}
+
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn geglu_avx2(a: &mut [f32], g: &[f32]) {
+    geglu_portable(a, g)
+}
+
+#[inline(always)]
+fn geglu_portable(a: &mut [f32], g: &[f32]) {
+    for (x, &y) in a.iter_mut().zip(g) {
+        *x *= gelu(y);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exp_is_within_a_few_ulp_of_libm_on_the_softmax_range() {
+        let mut worst = 0f64;
+        let mut x = -87.0f32;
+        while x <= 0.0 {
+            let (got, want) = (exp(x) as f64, (x as f64).exp());
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.0137;
+        }
+        assert!(worst < 4.0 * f32::EPSILON as f64, "relative error {worst}");
+        assert_eq!(exp(0.0), 1.0);
+        assert_eq!(exp(-100.0), 0.0);
+        assert_eq!(exp(f32::NEG_INFINITY), 0.0);
+    }
+
+    #[test]
+    fn gelu_matches_the_erf_form_in_f64() {
+        let mut worst_abs = 0f64;
+        let mut x = -12.0f32;
+        while x <= 12.0 {
+            let want = 0.5 * x as f64 * (1.0 + erf64(x as f64 / std::f64::consts::SQRT_2));
+            let got = gelu(x) as f64;
+            worst_abs = worst_abs.max((got - want).abs() / (1.0 + want.abs()));
+            x += 0.001_7;
+        }
+        assert!(worst_abs < 3e-7, "error {worst_abs}");
+        assert_eq!(gelu(0.0), 0.0);
+        assert_eq!(gelu(-20.0), 0.0);
+        assert_eq!(gelu(20.0), 20.0);
+        assert!(gelu(f32::NAN).is_nan());
+        let (mut a, g) = (vec![2.0f32; 37], vec![1.5f32; 37]);
+        geglu_in_place(&mut a, &g);
+        assert!(a.iter().all(|&v| v == 2.0 * gelu(1.5)));
+    }
+
+    /// erf in f64 by its Taylor series (|x| <= 3) or continued fraction (|x| > 3): accurate to
+    /// ~1e-15, a reference independent of the approximation under test.
+    fn erf64(x: f64) -> f64 {
+        let a = x.abs();
+        let v = if a <= 3.0 {
+            let (mut term, mut sum, mut n) = (a, a, 0.0);
+            loop {
+                n += 1.0;
+                term *= -a * a / n;
+                let add = term / (2.0 * n + 1.0);
+                sum += add;
+                if add.abs() < 1e-17 * sum.abs() {
+                    break;
+                }
+            }
+            sum * 2.0 / std::f64::consts::PI.sqrt()
+        } else {
+            // erfc(a) = e^(−a²)/√π · 1/(a + 1/2/(a + 1/(a + 3/2/(a + ...))))
+            let mut f = a;
+            for k in (1..60).rev() {
+                f = a + (k as f64 / 2.0) / f;
+            }
+            1.0 - (-a * a).exp() / std::f64::consts::PI.sqrt() / f
+        };
+        v.copysign(x)
+    }
+}
