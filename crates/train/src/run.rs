@@ -16,8 +16,8 @@ use crate::checkpoint::{
 };
 use crate::config::{Objective, TrainConfig};
 use crate::data::{DataSource, Loader, StreamPosition, TrainData};
-use crate::error::{Result, TrainError};
 use crate::data_parallel::{PRETRAIN_ON_SEVERAL_DEVICES, Replicas, sharded_train_step};
+use crate::error::{Result, TrainError};
 use crate::net::{Batch, Net, adamw, train_step};
 use crate::schedule::SchedulerState;
 use crate::validate::{ValMetrics, validate};

@@ -202,7 +202,10 @@ fn runs_that_cannot_be_split_are_refused_before_training() {
         .unwrap();
     assert_eq!(pre.objective, Objective::Pretrain);
     let err = train::run(&pre, &data, &scratch("pre"), &on(2)).unwrap_err();
-    assert!(err.to_string().contains("pre-training on several devices"), "{err}");
+    assert!(
+        err.to_string().contains("pre-training on several devices"),
+        "{err}"
+    );
     let none = RunOptions {
         devices: Vec::new(),
         ..on(1)
