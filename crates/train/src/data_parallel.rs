@@ -292,7 +292,8 @@ fn each<T: Send, R: Send>(
 /// One data-parallel optimiser step: the batch split over `replicas`, forward and backward per
 /// shard, gradients summed on the main device, global-norm clipping, AdamW at `lr`. Returns the
 /// updated network (on the main device), the batch loss and the gradient norm before clipping,
-/// like [`crate::net::train_step`]; a non-finite loss is returned without updating.
+/// like [`crate::net::train_step`], which it is for a single replica (every objective); a
+/// non-finite loss is returned without updating.
 pub fn sharded_train_step(
     net: Net,
     optim: &mut ModuleOptimizer,
@@ -303,6 +304,9 @@ pub fn sharded_train_step(
     replicas: &Replicas,
 ) -> Result<(Net, f32, f64)> {
     let main = replicas.main();
+    if replicas.len() == 1 {
+        return crate::net::train_step(net, optim, batch, objective, lr, clip, main);
+    }
     let work: Vec<(Net, Batch, Device)> = shard_ranges(batch.size(), replicas.len())
         .into_iter()
         .zip(&replicas.devices)

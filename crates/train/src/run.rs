@@ -18,7 +18,7 @@ use crate::config::{Objective, TrainConfig};
 use crate::data::{DataSource, Loader, StreamPosition, TrainData};
 use crate::data_parallel::{PRETRAIN_ON_SEVERAL_DEVICES, Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, Net, adamw, train_step};
+use crate::net::{Batch, Net, adamw};
 use crate::schedule::SchedulerState;
 use crate::validate::{ValMetrics, validate};
 use crate::variant_b::BLoader;
@@ -553,27 +553,15 @@ pub fn run(
             let ts = Instant::now();
             replicas.seed(step_seed(config.seed, t.st.step));
             let lr = t.st.scheduler.lr();
-            let (next, loss_v, grad_norm) = if replicas.len() > 1 {
-                sharded_train_step(
-                    net,
-                    &mut t.optim,
-                    &batch,
-                    config.objective,
-                    lr,
-                    clip,
-                    &replicas,
-                )?
-            } else {
-                train_step(
-                    net,
-                    &mut t.optim,
-                    &batch,
-                    config.objective,
-                    lr,
-                    clip,
-                    &device,
-                )?
-            };
+            let (next, loss_v, grad_norm) = sharded_train_step(
+                net,
+                &mut t.optim,
+                &batch,
+                config.objective,
+                lr,
+                clip,
+                &replicas,
+            )?;
             net = next;
             if !loss_v.is_finite() {
                 t.log.write(serde_json::json!({
