@@ -48,10 +48,30 @@ impl Bias {
     }
 }
 
-fn host(t: Tensor<4>) -> Vec<f32> {
+/// Host values of an f32 tensor (`crate::to_vec` would turn a wrong dtype into an empty vector;
+/// here it is a bug, excluded by `applies`).
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
         .expect("attention inputs are f32 (checked by `applies`)")
+}
+
+/// Per-head results merged into token rows.
+/// per_head: [B, H, L, dh] -> [B, L, H·dh]
+fn merge_heads(per_head: &[f32], b: usize, heads: usize, l: usize, dh: usize) -> Vec<f32> {
+    let d = heads * dh;
+    let mut out = vec![0f32; b * l * d];
+    if l * dh == 0 {
+        return out;
+    }
+    for (pair, o) in per_head.chunks_exact(l * dh).enumerate() {
+        let (bi, hi) = (pair / heads, pair % heads);
+        for t in 0..l {
+            let dst = (bi * l + t) * d + hi * dh;
+            out[dst..dst + dh].copy_from_slice(&o[t * dh..(t + 1) * dh]);
+        }
+    }
+    out
 }
 
 /// Scaled dot-product attention of f32 CPU tensors (check [`applies`] first).
@@ -120,7 +140,7 @@ pub(crate) fn block_local_attention(
     debug_assert_eq!(w * s, n);
     debug_assert_eq!(mask_bias.dims(), [b, w, 1, 3 * s]);
     let mask = host(mask_bias);
-    let (q, k, v) = (host3(q), host3(k), host3(v));
+    let (q, k, v) = (host(q), host(k), host(v));
     let scale = 1.0 / (d as f32).sqrt();
     let mut out = vec![0f32; b * n * d];
     out.par_chunks_mut(s * d).enumerate().for_each_init(
@@ -185,11 +205,11 @@ pub(crate) fn packed_attention(
 ) -> Tensor<3> {
     let device = q.device();
     let [b, lq, cq] = q.dims();
-    let qh = host3(q);
+    let qh = host(q);
     let (kvh, lk, ckv) = match kv {
         Some(t) => {
             let [_, lk, c] = t.dims();
-            (Some(host3(t)), lk, c)
+            (Some(host(t)), lk, c)
         }
         None => (None, lq, cq),
     };
@@ -218,16 +238,8 @@ pub(crate) fn packed_attention(
             },
         );
     }
-    let d = heads * dh;
-    let mut out = vec![0f32; b * lq * d];
-    for (pair, o) in per_head.chunks_exact(lq * dh.max(1)).enumerate() {
-        let (bi, hi) = (pair / heads, pair % heads);
-        for i in 0..lq {
-            let dst = (bi * lq + i) * d + hi * dh;
-            out[dst..dst + dh].copy_from_slice(&o[i * dh..(i + 1) * dh]);
-        }
-    }
-    Tensor::<3>::from_data(TensorData::new(out, [b, lq, d]), &device)
+    let out = merge_heads(&per_head, b, heads, lq, dh);
+    Tensor::<3>::from_data(TensorData::new(out, [b, lq, heads * dh]), &device)
 }
 
 /// Model B's `LocalMHA` attention for inference (see [`crate::nn::LocalMha`]): `heads` heads of
@@ -254,8 +266,8 @@ pub(crate) fn local_mha_attention(
     debug_assert_eq!(w * s, n);
     debug_assert_eq!(inv_freq.len(), half);
     debug_assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s]);
-    let mask = host5(mask_bias);
-    let x = host3(qkv);
+    let mask = host(mask_bias);
+    let x = host(qkv);
     // cos/sin for window positions 0..3s, [3s, dh] (both halves use the same frequencies)
     let (mut cos, mut sin) = (vec![0f32; 3 * s * dh], vec![0f32; 3 * s * dh]);
     for t in 0..3 * s {
@@ -333,27 +345,8 @@ pub(crate) fn local_mha_attention(
             head(qm, km, vm, o, scores, 1.0, bias_row, BiasMode::Replace);
         },
     );
-    let mut out = vec![0f32; b * n * d];
-    for (bh, o) in per_head.chunks_exact(n * dh).enumerate() {
-        let (bi, hi) = (bh / heads, bh % heads);
-        for t in 0..n {
-            let dst = (bi * n + t) * d + hi * dh;
-            out[dst..dst + dh].copy_from_slice(&o[t * dh..(t + 1) * dh]);
-        }
-    }
+    let out = merge_heads(&per_head, b, heads, n, dh);
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
-}
-
-fn host5(t: Tensor<5>) -> Vec<f32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .expect("attention inputs are f32 (checked by `applies`)")
-}
-
-fn host3(t: Tensor<3>) -> Vec<f32> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .expect("attention inputs are f32 (checked by `applies`)")
 }
 
 /// A row-major matrix inside a slice: `rows` rows of `cols` values, row `i` starting at
