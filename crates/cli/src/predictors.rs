@@ -24,8 +24,9 @@ pub struct NetworkArgs {
     /// Samples per forward.
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
-    /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
-    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    /// Device: cpu, cuda:N, vulkan:N or vulkan:cpu (Vulkan's software CPU adapter; GPU kinds
+    /// need a build with `--features model/cuda` or `model/vulkan`); default
+    /// $REDMOTION_DEVICE, else cpu.
     #[arg(long)]
     pub device: Option<model::device::DeviceSpec>,
 }

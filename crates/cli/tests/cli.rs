@@ -390,3 +390,71 @@ fn render_a_synthetic_scene_with_predictions() {
         "{err}"
     );
 }
+
+#[test]
+fn bench_times_runs_of_loops_beside_the_paper_table() {
+    let out = redmotion()
+        .args([
+            "bench",
+            "--agents",
+            "1",
+            "--variants",
+            "a",
+            "--runs",
+            "2",
+            "--loops",
+            "3",
+            "--device",
+            "cpu",
+        ])
+        .assert()
+        .success();
+    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("A "))
+        .unwrap_or_else(|| panic!("no row for A:\n{text}"));
+    assert!(row.contains(" 2x3 "), "{row}");
+    assert!(
+        row.contains("23.2 ± 0.339"),
+        "the paper's A100 mean ± std: {row}"
+    );
+    assert!(text.contains("device: cpu"), "{text}");
+    let out = redmotion()
+        .args(["bench", "--loops", "0"])
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(err.contains("at least 1"), "{err}");
+}
+
+#[test]
+fn bench_train_reports_samples_per_second() {
+    let out = redmotion()
+        .args([
+            "bench",
+            "--train",
+            "--variants",
+            "a",
+            "--train-batch",
+            "2",
+            "--train-steps",
+            "1",
+            "--devices",
+            "cpu,cpu",
+        ])
+        .assert()
+        .success();
+    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    assert!(
+        text.contains("train paper-a") && text.contains("batch 2 on cpu,cpu"),
+        "{text}"
+    );
+    assert!(text.contains("samples/s"), "{text}");
+    let out = redmotion()
+        .args(["bench", "--train-steps", "2"])
+        .assert()
+        .failure();
+    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(err.contains("--train"), "{err}");
+}

@@ -1,4 +1,10 @@
-//! `redmotion bench`: CPU inference latency of both variants for 1, 8 and 64 agents.
+//! `redmotion bench`: inference latency of both variants for 1, 8 and 64 agents, on the CPU or
+//! a GPU.
+//!
+//! A timed run executes `loops` inferences and counts its time divided by `loops`; the report
+//! gives the median, mean and (population) standard deviation over the runs.
+//! [`BenchConfig::paper`] is the protocol of the paper's latency table (IPython `%timeit`:
+//! mean ± std. dev. of 7 runs, 10 loops each), whose A100 numbers are [`PAPER_A100_MS`].
 
 use std::time::Instant;
 
@@ -23,6 +29,8 @@ pub struct BenchConfig {
     pub runs: usize,
     /// Timed runs for 64 agents (they are slow on CPU).
     pub runs_large: usize,
+    /// Inferences per timed run (a run's time is its total divided by `loops`).
+    pub loops: usize,
     /// Where to run (the CPU by default). Peak memory is the process's resident set, so it
     /// covers host memory only on a GPU.
     pub device: crate::device::DeviceSpec,
@@ -36,9 +44,42 @@ impl Default for BenchConfig {
             warmup: 1,
             runs: 11,
             runs_large: 7,
+            loops: 1,
             device: crate::device::DeviceSpec::Cpu,
         }
     }
+}
+
+impl BenchConfig {
+    /// The paper's protocol (appendix "Inference time"): 7 runs of 10 loops each for every
+    /// agent count, one warm-up inference, mean ± std. dev. reported.
+    pub fn paper() -> Self {
+        Self {
+            runs: 7,
+            runs_large: 7,
+            loops: 10,
+            ..Self::default()
+        }
+    }
+}
+
+/// The paper's latency table (one A100, PyTorch eager, `torch.inference_mode()`, mean ± std of
+/// 7 runs × 10 loops): (variant, agents, mean ms, std ms). Printed beside our rows for scale.
+pub const PAPER_A100_MS: [(Variant, usize, f64, f64); 6] = [
+    (Variant::A, 1, 23.2, 0.339),
+    (Variant::A, 8, 25.2, 0.642),
+    (Variant::A, 64, 87.9, 0.185),
+    (Variant::B, 1, 18.2, 0.0359),
+    (Variant::B, 8, 29.7, 0.0149),
+    (Variant::B, 64, 146.0, 0.0413),
+];
+
+/// The paper's A100 (mean, std) in ms for a configuration, if the table has it.
+pub fn paper_a100_ms(variant: Variant, agents: usize) -> Option<(f64, f64)> {
+    PAPER_A100_MS
+        .iter()
+        .find(|(v, a, _, _)| *v == variant && *a == agents)
+        .map(|&(_, _, mean, std)| (mean, std))
 }
 
 /// One measured configuration.
@@ -50,12 +91,18 @@ pub struct BenchRow {
     pub agents: usize,
     /// Median latency, ms.
     pub median_ms: f64,
+    /// Mean latency, ms.
+    pub mean_ms: f64,
     /// Fastest run, ms.
     pub min_ms: f64,
     /// Slowest run, ms.
     pub max_ms: f64,
-    /// Standard deviation, ms.
+    /// Standard deviation over the runs (population, as `%timeit`), ms.
     pub std_ms: f64,
+    /// Timed runs.
+    pub runs: usize,
+    /// Inferences per run.
+    pub loops: usize,
     /// Peak resident set size during this configuration, MiB (process peak if it cannot be reset).
     pub peak_rss_mib: f64,
     /// Floating-point operations of one forward (matmuls, 2 per multiply-add).
@@ -71,37 +118,47 @@ pub struct BenchReport {
     pub rows: Vec<BenchRow>,
     /// Threads available to the run (rayon).
     pub threads: usize,
+    /// Where it ran.
+    pub device: crate::device::DeviceSpec,
 }
 
 impl std::fmt::Display for BenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "threads: {}", self.threads)?;
+        writeln!(f, "device: {}  threads: {}", self.device, self.threads)?;
         writeln!(
             f,
-            "{:<7} {:>6} {:>10} {:>10} {:>10} {:>8} {:>10} {:>9} {:>8}",
+            "{:<7} {:>6} {:>9} {:>10} {:>10} {:>9} {:>9} {:>8} {:>9} {:>8} {:>8} {:>16}",
             "variant",
             "agents",
+            "runs",
             "median_ms",
+            "mean_ms",
             "min_ms",
             "max_ms",
             "std_ms",
             "peak_MiB",
             "GFLOP",
-            "GFLOP/s"
+            "GFLOP/s",
+            "paper_A100_ms"
         )?;
         for r in &self.rows {
+            let paper = paper_a100_ms(r.variant, r.agents)
+                .map_or_else(|| "-".to_string(), |(m, s)| format!("{m:.1} ± {s:.3}"));
             writeln!(
                 f,
-                "{:<7} {:>6} {:>10.1} {:>10.1} {:>10.1} {:>8.1} {:>10.0} {:>9.2} {:>8.1}",
+                "{:<7} {:>6} {:>9} {:>10.1} {:>10.1} {:>9.1} {:>9.1} {:>8.2} {:>9.0} {:>8.2} {:>8.1} {:>16}",
                 format!("{:?}", r.variant),
                 r.agents,
+                format!("{}x{}", r.runs, r.loops),
                 r.median_ms,
+                r.mean_ms,
                 r.min_ms,
                 r.max_ms,
                 r.std_ms,
                 r.peak_rss_mib,
                 r.flops / 1e9,
-                r.gflops_per_s
+                r.gflops_per_s,
+                paper
             )?;
         }
         Ok(())
@@ -254,7 +311,8 @@ pub fn synthetic_b(c: &ModelBConfig, agents: usize) -> ModelBInputs {
     }
 }
 
-fn stats(mut ms: Vec<f64>) -> (f64, f64, f64, f64) {
+/// (median, mean, min, max, population std) of `ms`.
+fn stats(mut ms: Vec<f64>) -> (f64, f64, f64, f64, f64) {
     ms.sort_by(f64::total_cmp);
     let n = ms.len().max(1) as f64;
     let median = if ms.is_empty() {
@@ -268,22 +326,28 @@ fn stats(mut ms: Vec<f64>) -> (f64, f64, f64, f64) {
     let std = (ms.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
     (
         median,
+        mean,
         ms.first().copied().unwrap_or(0.0),
         ms.last().copied().unwrap_or(0.0),
         std,
     )
 }
 
-fn time_runs(warmup: usize, runs: usize, mut f: impl FnMut()) -> (Vec<f64>, f64) {
+/// `warmup` untimed calls, then `runs` timed runs of `loops` calls each: per-call ms of every
+/// run, and the peak RSS in MiB.
+fn time_runs(warmup: usize, runs: usize, loops: usize, mut f: impl FnMut()) -> (Vec<f64>, f64) {
     for _ in 0..warmup {
         f();
     }
     let reset = reset_peak_rss();
+    let loops = loops.max(1);
     let mut ms = Vec::with_capacity(runs);
     for _ in 0..runs {
         let t0 = Instant::now();
-        f();
-        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        for _ in 0..loops {
+            f();
+        }
+        ms.push(t0.elapsed().as_secs_f64() * 1e3 / loops as f64);
     }
     let _ = reset;
     (ms, status_kib("VmHWM:").unwrap_or(0.0) / 1024.0)
@@ -309,7 +373,7 @@ fn measure(
         cfg.runs
     };
     let mut err = None;
-    let (ms, peak) = time_runs(cfg.warmup, runs, || {
+    let (ms, peak) = time_runs(cfg.warmup, runs, cfg.loops, || {
         if err.is_none()
             && let Err(e) = forward()
         {
@@ -319,14 +383,17 @@ fn measure(
     if let Some(e) = err {
         return Err(e);
     }
-    let (median, min, max, std) = stats(ms);
+    let (median, mean, min, max, std) = stats(ms);
     Ok(BenchRow {
         variant,
         agents,
         median_ms: median,
+        mean_ms: mean,
         min_ms: min,
         max_ms: max,
         std_ms: std,
+        runs,
+        loops: cfg.loops.max(1),
         peak_rss_mib: peak,
         flops,
         gflops_per_s: flops / (median * 1e6),
@@ -375,5 +442,39 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
     Ok(BenchReport {
         rows,
         threads: rayon::current_num_threads(),
+        device: cfg.device,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stats_are_median_mean_extremes_and_population_std() {
+        let (median, mean, min, max, std) = stats(vec![4.0, 1.0, 3.0, 2.0]);
+        assert_eq!((median, mean, min, max), (2.5, 2.5, 1.0, 4.0));
+        // %timeit divides by n, not n - 1: sqrt(5 / 4).
+        assert!((std - 1.25f64.sqrt()).abs() < 1e-12, "{std}");
+        assert_eq!(stats(vec![7.0, 1.0, 3.0]).0, 3.0);
+    }
+
+    #[test]
+    fn every_run_makes_loops_calls_after_the_warmup() {
+        let mut calls = 0;
+        let (ms, _) = time_runs(2, 7, 10, || calls += 1);
+        assert_eq!(calls, 2 + 7 * 10);
+        assert_eq!(ms.len(), 7);
+        assert!(ms.iter().all(|t| t.is_finite() && *t >= 0.0));
+    }
+
+    #[test]
+    fn the_paper_protocol_is_7_runs_of_10_loops_with_its_table() {
+        let p = BenchConfig::paper();
+        assert_eq!((p.runs, p.runs_large, p.loops), (7, 7, 10));
+        assert_eq!(p.agents, vec![1, 8, 64]);
+        assert_eq!(paper_a100_ms(Variant::A, 64), Some((87.9, 0.185)));
+        assert_eq!(paper_a100_ms(Variant::B, 8), Some((29.7, 0.0149)));
+        assert_eq!(paper_a100_ms(Variant::B, 2), None);
+    }
 }

@@ -1,10 +1,14 @@
-//! Run-time device selection: `cpu`, `cuda:N` and `vulkan:N` as written on a command line
+//! Run-time device selection: `cpu`, `cuda:N`, `vulkan:N` and `vulkan:cpu` as written on a command line
 //! (`--device cuda:0`, `--devices cuda:0,cuda:1`) or in the `REDMOTION_DEVICE` environment
 //! variable, mapped onto burn 0.22's [`Device`] factories.
 //!
 //! GPU kinds exist only when the crate is built with the matching cargo feature (`cuda`,
 //! `vulkan`); naming one in a build without it is a [`DeviceSpecError::NotCompiled`] at parse
 //! time, so a command fails before it loads any data.
+//!
+//! `vulkan:cpu` is Vulkan's CPU adapter (Mesa's lavapipe, Debian package `mesa-vulkan-drivers`):
+//! slow, but it runs burn's GPU backend and our GPU code paths (no host kernels, device
+//! transfers, threaded replicas) on a machine without a GPU; `scripts/device-check.sh` uses it.
 
 use std::fmt;
 use std::str::FromStr;
@@ -68,8 +72,8 @@ impl fmt::Display for DeviceKind {
 /// Why a device string was refused.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum DeviceSpecError {
-    /// Not of the form `cpu`, `cuda[:N]` or `vulkan[:N]`.
-    #[error("invalid device '{input}': {reason} (expected cpu, cuda:N or vulkan:N)")]
+    /// Not of the form `cpu`, `cuda[:N]`, `vulkan[:N]` or `vulkan:cpu`.
+    #[error("invalid device '{input}': {reason} (expected cpu, cuda:N, vulkan:N or vulkan:cpu)")]
     Syntax {
         /// The text as given.
         input: String,
@@ -118,6 +122,8 @@ pub enum DeviceSpec {
     Cuda(usize),
     /// `vulkan:N` (`vulkan` alone is `vulkan:0`): the N-th discrete GPU that Vulkan reports.
     Vulkan(usize),
+    /// `vulkan:cpu`: Vulkan's CPU adapter (a software implementation such as lavapipe).
+    VulkanCpu,
 }
 
 impl DeviceSpec {
@@ -126,21 +132,29 @@ impl DeviceSpec {
         match self {
             DeviceSpec::Cpu => DeviceKind::Cpu,
             DeviceSpec::Cuda(_) => DeviceKind::Cuda,
-            DeviceSpec::Vulkan(_) => DeviceKind::Vulkan,
+            DeviceSpec::Vulkan(_) | DeviceSpec::VulkanCpu => DeviceKind::Vulkan,
         }
     }
 
-    /// The hardware index (`None` for the CPU).
+    /// The hardware index (`None` for the CPU and Vulkan's CPU adapter).
     pub fn index(&self) -> Option<usize> {
         match self {
-            DeviceSpec::Cpu => None,
+            DeviceSpec::Cpu | DeviceSpec::VulkanCpu => None,
             DeviceSpec::Cuda(i) | DeviceSpec::Vulkan(i) => Some(*i),
         }
     }
 
-    /// Whether this is an accelerator rather than the CPU.
+    /// Whether this runs on one of burn's GPU backends rather than the flex CPU backend
+    /// (`vulkan:cpu` counts: it is the GPU backend on a software adapter).
     pub fn is_gpu(&self) -> bool {
         !matches!(self, DeviceSpec::Cpu)
+    }
+
+    /// Whether the device may appear several times in a `--devices` list: the flex CPU and
+    /// Vulkan's CPU adapter, whose replicas then share the one device (a way to check
+    /// data-parallel training without GPUs). A physical GPU named twice is refused.
+    pub fn may_repeat(&self) -> bool {
+        matches!(self, DeviceSpec::Cpu | DeviceSpec::VulkanCpu)
     }
 
     /// The burn device (no autodiff; call `.autodiff()` on it for training).
@@ -154,6 +168,8 @@ impl DeviceSpec {
             DeviceSpec::Cuda(i) => Device::cuda(i),
             #[cfg(feature = "vulkan")]
             DeviceSpec::Vulkan(i) => Device::vulkan(burn::tensor::DeviceKind::DiscreteGpu(i)),
+            #[cfg(feature = "vulkan")]
+            DeviceSpec::VulkanCpu => Device::vulkan(burn::tensor::DeviceKind::Cpu),
             // Only reachable through a hand-built value in a build without the feature.
             #[allow(unreachable_patterns)]
             other => panic!(
@@ -186,6 +202,7 @@ impl fmt::Display for DeviceSpec {
             DeviceSpec::Cpu => f.write_str("cpu"),
             DeviceSpec::Cuda(i) => write!(f, "cuda:{i}"),
             DeviceSpec::Vulkan(i) => write!(f, "vulkan:{i}"),
+            DeviceSpec::VulkanCpu => f.write_str("vulkan:cpu"),
         }
     }
 }
@@ -193,8 +210,8 @@ impl fmt::Display for DeviceSpec {
 impl FromStr for DeviceSpec {
     type Err = DeviceSpecError;
 
-    /// Parse `cpu`, `flex`, `cuda`, `cuda:N`, `vulkan`, `vulkan:N` (case-insensitive,
-    /// surrounding spaces ignored).
+    /// Parse `cpu`, `flex`, `cuda`, `cuda:N`, `vulkan`, `vulkan:N`, `vulkan:cpu`
+    /// (case-insensitive, surrounding spaces ignored).
     fn from_str(input: &str) -> Result<Self, Self::Err> {
         let syntax = |reason: &str| DeviceSpecError::Syntax {
             input: input.to_string(),
@@ -212,11 +229,13 @@ impl FromStr for DeviceSpec {
             "" => return Err(syntax("empty device name")),
             _ => return Err(syntax(&format!("unknown device kind '{name}'"))),
         };
+        let vulkan_cpu = kind == DeviceKind::Vulkan && index == Some("cpu");
         let index = match index {
             None => 0,
             Some(_) if kind == DeviceKind::Cpu => {
                 return Err(syntax("the cpu device takes no index"));
             }
+            Some(_) if vulkan_cpu => 0,
             Some(i) => i.parse::<usize>().map_err(|_| {
                 syntax(&format!("device index '{i}' is not a non-negative integer"))
             })?,
@@ -231,6 +250,7 @@ impl FromStr for DeviceSpec {
         Ok(match kind {
             DeviceKind::Cpu => DeviceSpec::Cpu,
             DeviceKind::Cuda => DeviceSpec::Cuda(index),
+            DeviceKind::Vulkan if vulkan_cpu => DeviceSpec::VulkanCpu,
             DeviceKind::Vulkan => DeviceSpec::Vulkan(index),
         })
     }
@@ -241,7 +261,8 @@ impl FromStr for DeviceSpec {
 /// Every entry must parse with [`DeviceSpec::from_str`]; the list must be non-empty, hold one
 /// kind only (burn's data parallelism runs one backend) and name no GPU twice. The CPU may be
 /// named several times (`cpu,cpu`): its shards then run one after another on the one CPU
-/// device, which checks data-parallel training without a GPU.
+/// device, which checks data-parallel training without a GPU. So may `vulkan:cpu`
+/// ([`DeviceSpec::may_repeat`]), whose shards run in threads as on GPUs.
 pub fn parse_device_list(input: &str) -> Result<Vec<DeviceSpec>, DeviceSpecError> {
     let list_err = |reason: String| DeviceSpecError::List {
         input: input.to_string(),
@@ -256,7 +277,7 @@ pub fn parse_device_list(input: &str) -> Result<Vec<DeviceSpec>, DeviceSpecError
             return Err(list_err(format!("entry {} is empty", pos + 1)));
         }
         let spec: DeviceSpec = part.parse()?;
-        if spec.is_gpu() && specs.contains(&spec) {
+        if !spec.may_repeat() && specs.contains(&spec) {
             return Err(list_err(format!("{spec} is named twice")));
         }
         if let Some(first) = specs.first()
@@ -337,17 +358,19 @@ mod tests {
     #[cfg(not(feature = "vulkan"))]
     #[test]
     fn vulkan_without_feature_is_a_clear_error() {
-        let err = "vulkan:0".parse::<DeviceSpec>().unwrap_err();
-        assert!(
-            matches!(
-                err,
-                DeviceSpecError::NotCompiled {
-                    kind: DeviceKind::Vulkan,
-                    ..
-                }
-            ),
-            "{err:?}"
-        );
+        for input in ["vulkan:0", "vulkan:cpu"] {
+            let err = input.parse::<DeviceSpec>().unwrap_err();
+            assert!(
+                matches!(
+                    err,
+                    DeviceSpecError::NotCompiled {
+                        kind: DeviceKind::Vulkan,
+                        ..
+                    }
+                ),
+                "{input}: {err:?}"
+            );
+        }
     }
 
     #[cfg(feature = "cuda")]
@@ -370,6 +393,19 @@ mod tests {
             "vulkan".parse::<DeviceSpec>().unwrap(),
             DeviceSpec::Vulkan(0)
         );
+        assert_eq!(
+            " Vulkan:CPU ".parse::<DeviceSpec>().unwrap(),
+            DeviceSpec::VulkanCpu
+        );
+        assert_eq!(DeviceSpec::VulkanCpu.index(), None);
+        assert!(DeviceSpec::VulkanCpu.is_gpu());
+        // The software adapter may repeat (replicas share it); a physical GPU may not.
+        assert_eq!(
+            parse_device_list("vulkan:cpu,vulkan:cpu").unwrap(),
+            vec![DeviceSpec::VulkanCpu; 2]
+        );
+        assert!(parse_device_list("vulkan:0,vulkan:0").is_err());
+        assert!(parse_device_list("vulkan:cpu,cpu").is_err());
     }
 
     #[test]
@@ -380,12 +416,14 @@ mod tests {
         }
         if DeviceKind::Vulkan.is_compiled() {
             specs.push(DeviceSpec::Vulkan(1));
+            specs.push(DeviceSpec::VulkanCpu);
         }
         for s in specs {
             assert_eq!(s.to_string().parse::<DeviceSpec>().unwrap(), s);
         }
         assert_eq!(DeviceSpec::Cuda(2).to_string(), "cuda:2");
         assert_eq!(DeviceSpec::Vulkan(0).to_string(), "vulkan:0");
+        assert_eq!(DeviceSpec::VulkanCpu.to_string(), "vulkan:cpu");
     }
 
     #[test]

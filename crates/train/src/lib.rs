@@ -12,6 +12,7 @@
 //! - [`run`](mod@run): the training loop ([`run()`]) with exact resume.
 //! - [`data_parallel`]: one batch split across several devices (`--devices cuda:0,cuda:1`).
 //! - [`curve`]: the training-curve PNG.
+//! - [`throughput`]: training steps per second on a synthetic batch (`redmotion bench --train`).
 //! - [`load`]: [`load_run_model`] for evaluation and prediction (runs, checkpoints, reference
 //!   weights).
 //!
@@ -27,6 +28,7 @@ pub mod load;
 pub mod net;
 pub mod run;
 pub mod schedule;
+pub mod throughput;
 pub mod validate;
 pub mod variant_b;
 

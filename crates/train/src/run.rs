@@ -32,7 +32,7 @@ pub struct RunOptions {
     pub progress: bool,
     /// Print validation results and the stop reason on stderr.
     pub verbose: bool,
-    /// The devices to train on (`cpu`, `cuda:N`, `vulkan:N`; GPU kinds need the matching
+    /// The devices to train on (`cpu`, `cuda:N`, `vulkan:N`, `vulkan:cpu`; GPU kinds need the matching
     /// cargo feature of the `model` crate). One device: ordinary training. Several: each batch
     /// is split across them (data parallel, [`crate::data_parallel`]); the first is the main
     /// device, which holds the optimiser and runs validation and checkpoints.

@@ -48,13 +48,15 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub no_progress: bool,
-    /// Device: cpu, cuda:N or vulkan:N (GPU kinds need a build with `--features
-    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    /// Device: cpu, cuda:N, vulkan:N or vulkan:cpu (Vulkan's software CPU adapter; GPU kinds
+    /// need a build with `--features model/cuda` or `model/vulkan`); default
+    /// $REDMOTION_DEVICE, else cpu.
     #[arg(long, conflicts_with = "devices")]
     pub device: Option<model::device::DeviceSpec>,
     /// Data-parallel training: each batch is split across these devices of one kind, e.g.
     /// cuda:0,cuda:1 (the first holds the optimiser, validation and checkpoints). `cpu,cpu`
-    /// runs the shards one after another on the CPU, to check the sharding without a GPU.
+    /// runs the shards one after another on the CPU, to check the sharding without a GPU;
+    /// `vulkan:cpu,vulkan:cpu` runs them in threads on Vulkan's software adapter.
     #[arg(long, value_name = "LIST")]
     pub devices: Option<DeviceList>,
 }
