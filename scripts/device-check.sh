@@ -20,10 +20,15 @@
 # build time; see crates/model/Cargo.toml). FEATURE=vulkan builds offline and needs the Vulkan
 # loader on the GPU machine, which `prepare` downloads as Debian packages.
 #
-# The run stage keeps to 5 minutes: every step has its own timeout, and their sum is 285 s.
+# The run stage keeps to 5 minutes: every step has its own timeout, and their sum is 300 s
+# (LIMIT_SCALE=k multiplies them, for slow devices such as vulkan:cpu, Mesa's software Vulkan:
+#   FEATURE=vulkan DEVICE=vulkan:cpu LIMIT_SCALE=20 scripts/device-check.sh
+# checks the script and the GPU code paths on a machine without a GPU).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 
+# A DEVICE given to `run` wins over the one `prepare` recorded (the bundle fixes FEATURE and PARITY).
+DEVICE_GIVEN=${DEVICE:-}
 FEATURE=${FEATURE:-cuda}
 case "$FEATURE" in
   cuda) DEVICE=${DEVICE:-cuda:0} ;;
@@ -85,7 +90,7 @@ EOF
 
 # step NAME SECONDS CMD...: run with a timeout, log to $OUT/NAME.log, record rc and time.
 step() {
-  local name=$1 limit=$2; shift 2
+  local name=$1 limit=$(( $2 * ${LIMIT_SCALE:-1} )); shift 2
   local t0=$SECONDS rc
   echo "== $name (limit ${limit}s): $*" | tee -a "$OUT/summary.txt"
   timeout "$limit" "$@" > "$OUT/$name.log" 2>&1
@@ -101,6 +106,7 @@ run() {
     # shellcheck disable=SC1091
     . "$BUNDLE/settings"
   fi
+  [ -n "$DEVICE_GIVEN" ] && DEVICE=$DEVICE_GIVEN
   mkdir -p "$OUT" && : > "$OUT/summary.txt"
   echo "device check: FEATURE=$FEATURE DEVICE=$DEVICE PARITY=$PARITY $(date -u +%FT%TZ)" | tee -a "$OUT/summary.txt"
   if compgen -G "$BUNDLE/gl/*.deb" > /dev/null; then
@@ -115,15 +121,21 @@ run() {
   export CI=true
   local fails=0
   step unit 20 "$BUNDLE/bin/device" --test-threads=1 device:: || fails=$((fails + 1))
-  step mixed_precision 45 "$BUNDLE/bin/mixed_precision" --nocapture || fails=$((fails + 1))
+  step mixed_precision 30 "$BUNDLE/bin/mixed_precision" --nocapture || fails=$((fails + 1))
   if [ "$PARITY" != b ]; then
-    step parity_a 60 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
+    step parity_a 45 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
   fi
   if [ "$PARITY" != a ]; then
-    step parity_b 60 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
+    step parity_b 45 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
   fi
-  step bench 90 "$BUNDLE/bin/redmotion" bench --device "$DEVICE" || fails=$((fails + 1))
+  # The paper's latency table: mean ± std of 7 runs x 10 loops, 1/8/64 agents, both variants.
+  step bench 90 "$BUNDLE/bin/redmotion" bench --paper --device "$DEVICE" || fails=$((fails + 1))
+  # Training samples/s of both paper presets at their batch sizes (A 32 agents, B 28 scenes;
+  # TRAIN_BATCH overrides, e.g. for a small device).
+  step train_bench 60 "$BUNDLE/bin/redmotion" bench --train --train-steps 5 \
+      ${TRAIN_BATCH:+--train-batch "$TRAIN_BATCH"} --device "$DEVICE" || fails=$((fails + 1))
   cp "$OUT/bench.log" "$OUT/bench.txt" 2>/dev/null
+  cp "$OUT/train_bench.log" "$OUT/train_bench.txt" 2>/dev/null
   echo "device check done: $fails step(s) failed" | tee -a "$OUT/summary.txt"
   [ "$fails" -eq 0 ]
 }

@@ -29,6 +29,11 @@ pub struct NetworkArgs {
     /// $REDMOTION_DEVICE, else cpu.
     #[arg(long)]
     pub device: Option<model::device::DeviceSpec>,
+    /// Float type of the network: f32 (the reference's), bf16 or f16 (weights, inputs and
+    /// activations; outputs read back as f32). Reduced precision is for GPUs; on the CPU it
+    /// is slower than f32.
+    #[arg(long, default_value = "f32")]
+    pub precision: model::precision::Precision,
 }
 
 impl NetworkArgs {
@@ -39,6 +44,7 @@ impl NetworkArgs {
             self.model.as_deref(),
             self.batch_size,
             device_or_env(self.device)?,
+            self.precision,
         )
     }
 }
@@ -60,9 +66,12 @@ pub fn load_predictor(
     preset: Option<&str>,
     batch_size: usize,
     device: model::device::DeviceSpec,
+    precision: model::precision::Precision,
 ) -> Result<Box<dyn predict::Predictor>> {
     use burn::module::Module;
-    let dev = device.device();
+    use model::precision::cast_float_params;
+    // First: the device's default float type can only be set before its first tensor.
+    let dev = model::precision::device_in(device, precision)?;
     let config = match preset {
         Some(p) if Path::new(p).is_file() => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {p}"))?;
@@ -77,14 +86,17 @@ pub fn load_predictor(
     let tokens = run_token_options(path).unwrap_or_default();
     match loaded {
         train::LoadedModel::A { model, .. } => Ok(Box::new(predict::ModelAPredictor::new(
-            model.to_device(&dev),
+            cast_float_params(model.to_device(&dev), precision),
             tokens,
             batch_size,
             dev,
         ))),
         train::LoadedModel::Baseline { model, .. } => {
             Ok(Box::new(predict::ModelAPredictor::with_network(
-                predict::model_a::ANetwork::Baseline(model.to_device(&dev)),
+                predict::model_a::ANetwork::Baseline(cast_float_params(
+                    model.to_device(&dev),
+                    precision,
+                )),
                 tokens,
                 batch_size,
                 dev,

@@ -98,6 +98,33 @@ fn demo_then_eval_then_predict() {
         &report["constant_velocity"]["metrics"],
     );
 
+    // `eval --precision bf16|f16`: the same network in reduced precision gives nearly the same
+    // metrics (bf16 keeps 8 mantissa bits: positions of tens of metres round to ~0.1 m).
+    for (precision, tol) in [("bf16", 0.05), ("f16", 0.01)] {
+        let json = out.join(format!("eval-{precision}.json"));
+        redmotion()
+            .args(["eval", "--precision", precision, "--checkpoint"])
+            .arg(out.join("run"))
+            .arg("--data")
+            .arg(out.join("data/heldout"))
+            .arg("--json")
+            .arg(&json)
+            .assert()
+            .success();
+        let low: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(low["model"]["counts"], ej["model"]["counts"]);
+        let (x, y) = (
+            low["model"]["mean"]["min_ade"].as_f64().unwrap(),
+            ej["model"]["mean"]["min_ade"].as_f64().unwrap(),
+        );
+        assert!(
+            (x - y).abs() <= tol * y,
+            "{precision} minADE {x} vs f32 {y}"
+        );
+        assert_ne!(x, y, "{precision} gave the exact f32 minADE: not in effect");
+    }
+
     // `predict` writes a submission that the validator and `evaluate` accept.
     let sub = out.join("sub.binproto");
     let pred = redmotion()

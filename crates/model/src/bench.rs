@@ -34,6 +34,8 @@ pub struct BenchConfig {
     /// Where to run (the CPU by default). Peak memory is the process's resident set, so it
     /// covers host memory only on a GPU.
     pub device: crate::device::DeviceSpec,
+    /// Float type of weights and activations (f32 by default).
+    pub precision: crate::precision::Precision,
 }
 
 impl Default for BenchConfig {
@@ -46,6 +48,7 @@ impl Default for BenchConfig {
             runs_large: 7,
             loops: 1,
             device: crate::device::DeviceSpec::Cpu,
+            precision: crate::precision::Precision::F32,
         }
     }
 }
@@ -120,11 +123,17 @@ pub struct BenchReport {
     pub threads: usize,
     /// Where it ran.
     pub device: crate::device::DeviceSpec,
+    /// In which float type.
+    pub precision: crate::precision::Precision,
 }
 
 impl std::fmt::Display for BenchReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "device: {}  threads: {}", self.device, self.threads)?;
+        writeln!(
+            f,
+            "device: {}  precision: {}  threads: {}",
+            self.device, self.precision, self.threads
+        )?;
         writeln!(
             f,
             "{:<7} {:>6} {:>9} {:>10} {:>10} {:>9} {:>9} {:>8} {:>9} {:>8} {:>8} {:>16}",
@@ -402,13 +411,16 @@ fn measure(
 
 /// [`run`], calling `on_row` as soon as each configuration is measured (progress output).
 pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<BenchReport> {
-    let device = cfg.device.device();
+    let device = crate::precision::device_in(cfg.device, cfg.precision)?;
     let mut rows = Vec::new();
     for &variant in &cfg.variants {
         match variant {
             Variant::A => {
                 let c = ModelAConfig::paper_a();
-                let model = RedMotionA::new(&c, &device)?;
+                let model = crate::precision::cast_float_params(
+                    RedMotionA::new(&c, &device)?,
+                    cfg.precision,
+                );
                 for &agents in &cfg.agents {
                     let x = synthetic_a(agents, 1200);
                     let row = measure(cfg, variant, agents, flops_a(&c, agents, 1200), || {
@@ -423,7 +435,10 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
             }
             Variant::B => {
                 let c = ModelBConfig::tra_dec_b();
-                let model = RedMotionB::new(&c, &device)?;
+                let model: RedMotionB = crate::precision::cast_float_params(
+                    RedMotionB::new(&c, &device)?,
+                    cfg.precision,
+                );
                 for &agents in &cfg.agents {
                     let x = synthetic_b(&c, agents);
                     let flops = flops_b(&c, x.n_batch(), x.n_other, x.n_map, x.n_tl);
@@ -443,6 +458,7 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
         rows,
         threads: rayon::current_num_threads(),
         device: cfg.device,
+        precision: cfg.precision,
     })
 }
 

@@ -22,6 +22,7 @@ pub mod model_b;
 pub mod mpa;
 mod nn;
 mod parallel;
+pub mod precision;
 pub mod pretrain;
 pub mod pretrain_baselines;
 pub mod seeded_rng;

@@ -29,6 +29,9 @@ pub struct Args {
     /// $REDMOTION_DEVICE, else cpu.
     #[arg(long, conflicts_with = "devices")]
     pub device: Option<model::device::DeviceSpec>,
+    /// Inference float type: f32, bf16 or f16 (weights and activations).
+    #[arg(long, default_value = "f32", conflicts_with = "train")]
+    pub precision: model::precision::Precision,
     /// Measure training instead of inference: optimiser steps (forward, loss, backward,
     /// clipping, AdamW) of the paper presets (`paper-a` for a, `tra-dec-b` for b) on one
     /// synthetic batch; reports samples/s.
@@ -73,11 +76,13 @@ pub fn run(args: Args) -> Result<()> {
         agents: args.agents,
         variants,
         device: crate::predictors::device_or_env(args.device)?,
+        precision: args.precision,
         ..base
     };
     eprintln!(
-        "benchmarking on {} ({} CPU threads; RAYON_NUM_THREADS to change)",
+        "benchmarking on {} in {} ({} CPU threads; RAYON_NUM_THREADS to change)",
         config.device,
+        config.precision,
         rayon::current_num_threads()
     );
     let report = model::bench::run_with(&config, |row| {
