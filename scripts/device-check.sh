@@ -6,6 +6,9 @@
 #   scripts/device-check.sh run       run what .devcheck/ holds (the GPU machine; no cargo needed)
 #   scripts/device-check.sh           both, on a GPU machine that has cargo
 #
+# Parity tolerances: the fixture README's, times REDMOTION_PARITY_TOL_SCALE (default 1; say which
+# factor a GPU needed when you report it).
+#
 # Settings (environment):
 #   FEATURE  cuda | vulkan                    (default cuda)
 #   DEVICE   the device to test, e.g. cuda:0  (default cuda:0 or vulkan:0 after FEATURE)
@@ -52,7 +55,7 @@ prepare() {
   local target=${CARGO_TARGET_DIR:-target}
   # Test binaries: the library's unit tests (device parsing) and the integration tests.
   cargo test --release -p model --features "$FEATURE" --no-run --message-format=json \
-      --lib --test parity_a --test parity_b --test mixed_precision > "$BUNDLE/build.json" || return 1
+      --lib --test parity_a --test parity_a_train --test parity_b --test mixed_precision > "$BUNDLE/build.json" || return 1
   python3 - "$BUNDLE" <<'EOF' || return 1
 import json, shutil, sys
 bundle = sys.argv[1]
@@ -120,19 +123,21 @@ run() {
   # CI=true: a missing fixture fails instead of skipping.
   export CI=true
   local fails=0
-  step unit 20 "$BUNDLE/bin/device" --test-threads=1 device:: || fails=$((fails + 1))
+  step unit 15 "$BUNDLE/bin/device" --test-threads=1 device:: || fails=$((fails + 1))
   step mixed_precision 30 "$BUNDLE/bin/mixed_precision" --nocapture || fails=$((fails + 1))
   if [ "$PARITY" != b ]; then
-    step parity_a 45 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
+    step parity_a 40 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
+    # Gradients of the NLL and the Barlow Twins loss against the reference's.
+    step parity_a_train 30 "$BUNDLE/bin/parity_a_train" --nocapture --test-threads=1 || fails=$((fails + 1))
   fi
   if [ "$PARITY" != a ]; then
-    step parity_b 45 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
+    step parity_b 40 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
   fi
   # The paper's latency table: mean ± std of 7 runs x 10 loops, 1/8/64 agents, both variants.
-  step bench 90 "$BUNDLE/bin/redmotion" bench --paper --device "$DEVICE" || fails=$((fails + 1))
+  step bench 85 "$BUNDLE/bin/redmotion" bench --paper --device "$DEVICE" || fails=$((fails + 1))
   # Training samples/s of both paper presets at their batch sizes (A 32 agents, B 28 scenes;
   # TRAIN_BATCH overrides, e.g. for a small device).
-  step train_bench 60 "$BUNDLE/bin/redmotion" bench --train --train-steps 5 \
+  step train_bench 50 "$BUNDLE/bin/redmotion" bench --train --train-steps 5 \
       ${TRAIN_BATCH:+--train-batch "$TRAIN_BATCH"} --device "$DEVICE" || fails=$((fails + 1))
   cp "$OUT/bench.log" "$OUT/bench.txt" 2>/dev/null
   cp "$OUT/train_bench.log" "$OUT/train_bench.txt" 2>/dev/null

@@ -5,9 +5,10 @@
 //! float dtype per device (`Device::configure`), which every float tensor created on that
 //! device afterwards takes, plus `Tensor::cast`. So [`device_in`] configures the device before
 //! its first tensor, and [`cast_float_params`] converts a network that was built or loaded in
-//! f32 elsewhere. Training stays in f32: without f32 master weights a bf16 AdamW step rounds
-//! away every update below 2^-8 of its weight (lr 1e-4 against weights of order 0.05), and f16
-//! gradients underflow without loss scaling.
+//! f32 elsewhere. Training stays in f32: without f32 master weights a bf16 AdamW step would
+//! round away every update below about 2^-8 of its weight (bf16 keeps 8 significant bits;
+//! lr 1e-4 against weights of order 0.05 is 2^-9), and f16 gradients underflow without loss
+//! scaling, which burn does not provide.
 //!
 //! The device defaults can be set once per device and only before it creates a tensor; the flex
 //! CPU backend is one process-wide device, so choose the precision before anything touches it

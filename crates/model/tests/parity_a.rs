@@ -12,14 +12,14 @@ fn setup(legacy: bool) -> Option<(RedMotionA, ModelAInputs, TensorMap)> {
     let i = testdata::shared_file("fixtures/model/a-inputs.safetensors")?;
     let mut cfg = ModelAConfig::paper_a();
     cfg.legacy_inverted_red_mask = legacy;
-    let m = RedMotionA::load(&cfg, &w, &model::cpu()).expect("load model A");
+    let m = RedMotionA::load(&cfg, &w, &common::device()).expect("load model A");
     let inputs = read(&i);
     let x = ModelAInputs::from_tensors(&inputs).expect("inputs");
     Some((m, x, inputs))
 }
 
 fn nll(out: &AOutput, inputs: &TensorMap, rows: &[usize]) -> Vec<f32> {
-    let device = model::cpu();
+    let device = common::device();
     let gt = pick_rows(&f32s(inputs, "future_ego_trajectory.trajectory"), 160, rows);
     let av = pick_rows(
         &f32s(inputs, "future_ego_trajectory.is_available"),
@@ -48,7 +48,7 @@ fn model_a_fixed_mask_outputs_intermediates_and_nll() {
     };
     let p = testdata::require_shared!("fixtures/model/a-outputs-fixed.safetensors");
     let want = read(&p);
-    let out = m.forward(&x.to_batch(m.config(), &model::cpu()).unwrap());
+    let out = m.forward(&x.to_batch(m.config(), &common::device()).unwrap());
     assert_fwd(
         "A.fixed.conf_logits",
         &to_vec(out.conf_logits.clone()),
@@ -159,7 +159,7 @@ fn model_a_fixed_mask_outputs_intermediates_and_nll() {
 fn model_a_toy_nll() {
     let p = testdata::require_shared!("fixtures/model/a-outputs-fixed.safetensors");
     let want = read(&p);
-    let device = model::cpu();
+    let device = common::device();
     let t = |n: &str, s: Vec<usize>| {
         burn::tensor::Tensor::<1>::from_data(
             burn::tensor::TensorData::new(f32s(&want, n), [s.iter().product::<usize>()]),
@@ -190,7 +190,7 @@ fn model_a_legacy_mask_finite_subset_and_nan_pattern() {
     };
     let p = testdata::require_shared!("fixtures/model/a-outputs-legacy.safetensors");
     let want = read(&p);
-    let device = model::cpu();
+    let device = common::device();
     let out = m.forward(&x.to_batch(m.config(), &device).unwrap());
     let finite = bools(&want, "sample_is_finite");
     let logits = to_vec(out.conf_logits.clone());

@@ -19,7 +19,7 @@ fn load(legacy: bool, device: &model::Device) -> Option<(RedMotionA, ModelAInput
 }
 
 fn barlow_case(m: &RedMotionA, x: &ModelAInputs, want: &TensorMap, tag: &str, legacy: bool) {
-    let device = model::cpu();
+    let device = common::device();
     let batch = x.to_batch(m.config(), &device).unwrap();
     let red_a = m.red_tokens_of_view(&batch, false).unwrap();
     let red_b = m.red_tokens_of_view(&batch, true).unwrap();
@@ -72,7 +72,7 @@ fn barlow_case(m: &RedMotionA, x: &ModelAInputs, want: &TensorMap, tag: &str, le
             1e-4,
         );
         // the projector alone, fed the reference's own y (isolates it from upstream rounding)
-        let dev = model::cpu();
+        let dev = common::device();
         let ref_y = |s: &str| {
             let shape = shape(want, &key(s));
             Tensor::<2>::from_data(
@@ -132,7 +132,7 @@ fn barlow_case(m: &RedMotionA, x: &ModelAInputs, want: &TensorMap, tag: &str, le
 fn model_a_barlow_twins_fixed_and_legacy() {
     let p = testdata::require_shared!("fixtures/model/a-barlow.safetensors");
     let want = read(&p);
-    let device = model::cpu();
+    let device = common::device();
     let Some((m, x, _)) = load(false, &device) else {
         return;
     };
@@ -149,7 +149,7 @@ fn model_a_barlow_twins_fixed_and_legacy() {
 
 #[test]
 fn barlow_twins_identical_views_have_zero_on_diagonal_term() {
-    let device = model::cpu();
+    let device = common::device();
     let z: Vec<f32> = (0..6 * 4).map(|i| ((i * 7919) % 13) as f32 - 6.0).collect();
     let t = Tensor::<2>::from_data(TensorData::new(z, [6, 4]), &device);
     let with_off = to_vec(model::loss::barlow_twins(t.clone(), t.clone(), 5e-3, 6))[0];
@@ -163,7 +163,7 @@ fn barlow_twins_identical_views_have_zero_on_diagonal_term() {
 fn model_a_nll_gradients() {
     let p = testdata::require_shared!("fixtures/model/a-grads.safetensors");
     let want = read(&p);
-    let device = model::cpu().autodiff();
+    let device = common::device().autodiff();
     let Some((m, x, inputs)) = load(false, &device) else {
         return;
     };
@@ -201,7 +201,7 @@ fn model_a_nll_gradients() {
                 .to_f32();
             let e = rel_l2(&got, &t.to_f32());
             println!("parity A.grad.{param}: rel L2 err {e:.3e}");
-            assert!(e <= 1e-3, "{param}: relative L2 error {e}");
+            assert!(e <= 1e-3 * tol_scale(), "{param}: relative L2 error {e}");
         }
     }
     let emb = g
@@ -236,7 +236,7 @@ fn model_a_nll_gradients() {
             let rel = (norm - w).abs() / w.abs().max(1e-30);
             worst = worst.max(rel);
             assert!(
-                rel <= 1e-4,
+                rel <= 1e-4 * tol_scale(),
                 "{param}: grad norm {norm} vs {w} (rel {rel:.3e})"
             );
         }

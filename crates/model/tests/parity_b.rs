@@ -11,7 +11,7 @@ fn setup(weights: &str) -> Option<(RedMotionB, ModelBInputs, TensorMap, TensorMa
     let i = testdata::shared_file("fixtures/model/b-inputs.safetensors")?;
     let o = testdata::shared_file("fixtures/model/b-outputs.safetensors")?;
     let cfg = ModelBConfig::tra_dec_b();
-    let m = RedMotionB::load(&cfg, &w, &model::cpu()).expect("load model B");
+    let m = RedMotionB::load(&cfg, &w, &common::device()).expect("load model B");
     let inputs = read(&i);
     let x = ModelBInputs::from_tensors(&inputs, &cfg).expect("inputs");
     Some((m, x, inputs, read(&o)))
@@ -36,7 +36,7 @@ fn model_b_outputs_intermediates_loss_and_mpa() {
     let Some((m, x, inputs, want)) = setup("fixtures/model/model-b.ckpt") else {
         return;
     };
-    let device = model::cpu();
+    let device = common::device();
     let out = m.forward(&x.to_batch(m.config(), &device).unwrap());
     assert_eq!(out.valid, bools(&want, "valid"), "valid");
     let logits = to_vec(out.conf_logits.clone());
@@ -305,7 +305,7 @@ fn model_b_loads_from_safetensors_too() {
     let Some((m, x, _, want)) = setup("fixtures/model/model-b.safetensors") else {
         return;
     };
-    let out = m.forward(&x.to_batch(m.config(), &model::cpu()).unwrap());
+    let out = m.forward(&x.to_batch(m.config(), &common::device()).unwrap());
     assert_fwd(
         "B(safetensors).conf_logits",
         &to_vec(out.conf_logits),

@@ -3,6 +3,27 @@
 
 use model::TensorMap;
 
+/// The device the parity tests run on: `REDMOTION_DEVICE` (the CPU when unset), so the same
+/// fixtures check a GPU backend (`REDMOTION_DEVICE=cuda:0 cargo test --features cuda ...`).
+pub fn device() -> burn::tensor::Device {
+    model::device::env_device().unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Factor on every tolerance: 1 on the CPU (the fixture README's tolerances), else
+/// `REDMOTION_PARITY_TOL_SCALE` (default 1) — GPU kernels reduce in other orders and use
+/// their own exp/erf, so a GPU may need a stated looser bound; the device check reports it.
+pub fn tol_scale() -> f32 {
+    match std::env::var("REDMOTION_PARITY_TOL_SCALE") {
+        Ok(v) if !v.trim().is_empty() => v
+            .trim()
+            .parse::<f32>()
+            .ok()
+            .filter(|x| x.is_finite() && *x >= 1.0)
+            .unwrap_or_else(|| panic!("REDMOTION_PARITY_TOL_SCALE={v}: expected a number >= 1")),
+        _ => 1.0,
+    }
+}
+
 /// Read a fixture safetensors file (path from `testdata::require_shared!`).
 pub fn read(path: &std::path::Path) -> TensorMap {
     TensorMap::read_safetensors(path)
@@ -43,6 +64,7 @@ pub fn assert_close(name: &str, got: &[f32], want: &[f32], atol: f32, rtol: f32)
         got.len(),
         want.len()
     );
+    let (atol, rtol) = (atol * tol_scale(), rtol * tol_scale());
     let mut max_abs = 0.0f32;
     let mut worst = None;
     for (i, (&g, &w)) in got.iter().zip(want).enumerate() {
@@ -72,6 +94,7 @@ pub fn assert_fwd(name: &str, got: &[f32], want: &[f32]) -> f32 {
 
 /// Relative scalar check.
 pub fn assert_rel(name: &str, got: f32, want: f32, rtol: f32) {
+    let rtol = rtol * tol_scale();
     let d = (got - want).abs();
     println!(
         "parity {name}: got {got}, want {want}, abs err {d:.3e}, rel {:.3e}",
