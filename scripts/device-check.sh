@@ -24,9 +24,10 @@
 # loader on the GPU machine, which `prepare` downloads as Debian packages.
 #
 # The run stage keeps to 5 minutes: every step has its own timeout, and their sum is 300 s
-# (LIMIT_SCALE=k multiplies them, for slow devices such as vulkan:cpu, Mesa's software Vulkan:
+# (LIMIT_SCALE=k multiplies them, for slow devices such as a software Vulkan:
 #   FEATURE=vulkan DEVICE=vulkan:cpu LIMIT_SCALE=20 scripts/device-check.sh
-# checks the script and the GPU code paths on a machine without a GPU).
+# would check the GPU code paths without a GPU; with Mesa's lavapipe 22.3.6 / 25.0.7 the first
+# cubecl kernel segfaults in the driver, so that does not work yet).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 

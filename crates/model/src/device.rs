@@ -6,9 +6,11 @@
 //! `vulkan`); naming one in a build without it is a [`DeviceSpecError::NotCompiled`] at parse
 //! time, so a command fails before it loads any data.
 //!
-//! `vulkan:cpu` is Vulkan's CPU adapter (Mesa's lavapipe, Debian package `mesa-vulkan-drivers`):
-//! slow, but it runs burn's GPU backend and our GPU code paths (no host kernels, device
-//! transfers, threaded replicas) on a machine without a GPU; `scripts/device-check.sh` uses it.
+//! `vulkan:cpu` is Vulkan's CPU adapter (a software implementation such as Mesa's lavapipe,
+//! Debian package `mesa-vulkan-drivers`), meant to run burn's GPU backend and our GPU code paths
+//! on a machine without a GPU. Not usable with lavapipe yet: with cubecl-wgpu 0.11.3 the first
+//! kernel launch segfaults inside `libvulkan_lvp.so` (`vkCreateComputePipelines` of a cubecl
+//! SPIR-V kernel; Mesa 22.3.6 and 25.0.7 alike, 2026-12-14).
 
 use std::fmt;
 use std::str::FromStr;
