@@ -99,8 +99,9 @@ fn demo_then_eval_then_predict() {
     );
 
     // `eval --precision bf16|f16`: the same network in reduced precision gives nearly the same
-    // metrics (bf16 keeps 8 mantissa bits: positions of tens of metres round to ~0.1 m).
-    for (precision, tol) in [("bf16", 0.05), ("f16", 0.01)] {
+    // metrics. Measured (2026-12-14, this test): minADE relative difference 1.1e-4 (bf16) and
+    // 3.2e-5 (f16); the bounds leave ~60-90x room for other CPUs' kernels.
+    for (precision, tol) in [("bf16", 1e-2), ("f16", 2e-3)] {
         let json = out.join(format!("eval-{precision}.json"));
         redmotion()
             .args(["eval", "--precision", precision, "--checkpoint"])
