@@ -61,25 +61,81 @@ macro_rules! require_shared {
     };
 }
 
-/// A fresh, empty temporary directory under the target dir's tmp area, unique per call.
+/// Prefix of every directory [`temp_dir`] makes.
+const TEMP_PREFIX: &str = "redmotion-test-";
+
+/// A fresh, empty directory `redmotion-test-{tag}-{pid}-{n}` under the system temp dir, unique
+/// per call. Tests leave theirs behind (to inspect after a failure); the first call of a process
+/// removes those of test processes that have exited, so they do not pile up run after run.
 pub fn temp_dir(tag: &str) -> PathBuf {
     use std::sync::atomic::{AtomicUsize, Ordering};
     static COUNTER: AtomicUsize = AtomicUsize::new(0);
+    static SWEEP: std::sync::Once = std::sync::Once::new();
+    SWEEP.call_once(remove_stale_temp_dirs);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let dir = std::env::temp_dir().join(format!(
-        "redmotion-test-{}-{}-{}",
-        tag,
-        std::process::id(),
-        n
-    ));
+    let dir =
+        std::env::temp_dir().join(format!("{TEMP_PREFIX}{}-{}-{}", tag, std::process::id(), n));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create temp dir");
     dir
 }
 
+/// The process id in a [`temp_dir`] name (`redmotion-test-{tag}-{pid}-{n}`; tags may hold `-`).
+fn temp_dir_pid(name: &str) -> Option<u32> {
+    let rest = name.strip_prefix(TEMP_PREFIX)?;
+    let mut parts = rest.rsplitn(3, '-');
+    let _n: usize = parts.next()?.parse().ok()?;
+    let pid = parts.next()?.parse().ok()?;
+    parts.next()?;
+    Some(pid)
+}
+
+/// Remove the [`temp_dir`]s of processes that no longer run (Linux: no `/proc/{pid}`);
+/// elsewhere nothing is removed. Errors are ignored: another process may be sweeping too.
+fn remove_stale_temp_dirs() {
+    if !cfg!(target_os = "linux") {
+        return;
+    }
+    let own = std::process::id();
+    let Ok(entries) = std::fs::read_dir(std::env::temp_dir()) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name.to_str().and_then(temp_dir_pid) else {
+            continue;
+        };
+        if pid != own && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn temp_dir_names_give_their_process() {
+        assert_eq!(temp_dir_pid("redmotion-test-cli-demo-30943-0"), Some(30943));
+        assert_eq!(temp_dir_pid("redmotion-test-t-7-12"), Some(7));
+        assert_eq!(temp_dir_pid("redmotion-test-x-y"), None);
+        assert_eq!(temp_dir_pid("other-cli-demo-30943-0"), None);
+        let d = temp_dir("sweep-check");
+        assert_eq!(
+            temp_dir_pid(d.file_name().unwrap().to_str().unwrap()),
+            Some(std::process::id())
+        );
+        // A directory of a process that cannot exist (pid above Linux's pid_max) is swept by
+        // the next process; here it is swept explicitly.
+        let stale = std::env::temp_dir().join("redmotion-test-sweep-check-4294967295-0");
+        std::fs::create_dir_all(&stale).unwrap();
+        remove_stale_temp_dirs();
+        if cfg!(target_os = "linux") {
+            assert!(!stale.exists(), "{} was not swept", stale.display());
+        }
+        assert!(d.exists(), "this process's own directory must stay");
+    }
 
     #[test]
     fn root_points_beside_the_workspace() {
