@@ -458,3 +458,68 @@ fn bench_train_reports_samples_per_second() {
     let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
     assert!(err.contains("--train"), "{err}");
 }
+
+#[test]
+fn infer_in_reduced_precision_stays_near_the_reference() {
+    let cases = [
+        (
+            "a",
+            "fixtures/model/model-a.safetensors",
+            "fixtures/model/a-inputs.safetensors",
+            "fixtures/model/a-outputs-fixed.safetensors",
+            "traj",
+        ),
+        (
+            "b",
+            "fixtures/model/model-b.ckpt",
+            "fixtures/model/b-inputs.safetensors",
+            "fixtures/model/b-outputs.safetensors",
+            "pred",
+        ),
+    ];
+    let dir = testdata::temp_dir("cli-infer-precision");
+    for (variant, weights, inputs, reference, key) in cases {
+        let weights = testdata::require_shared!(weights);
+        let inputs = testdata::require_shared!(inputs);
+        let reference = testdata::require_shared!(reference);
+        let want = model::store::TensorMap::read_safetensors(&reference)
+            .unwrap()
+            .get(key)
+            .expect("reference output")
+            .to_f32();
+        // Measured (2026-12-14): max |d| / (1 + |x|) = 0.023 (A) / 0.020 (B) in bf16 and
+        // 0.0035 / 0.0024 in f16; the bounds leave 4x room.
+        for (precision, bound) in [("bf16", 0.1f32), ("f16", 0.015)] {
+            let out = dir.join(format!("{variant}-{precision}.safetensors"));
+            redmotion()
+                .args(["infer", "--variant", variant, "--device", "cpu"])
+                .args(["--precision", precision, "--weights"])
+                .arg(&weights)
+                .arg("--inputs")
+                .arg(&inputs)
+                .arg("--out")
+                .arg(&out)
+                .assert()
+                .success();
+            let got = model::store::TensorMap::read_safetensors(&out)
+                .unwrap()
+                .get(key)
+                .expect("output written")
+                .to_f32();
+            assert_eq!(got.len(), want.len());
+            let worst = got
+                .iter()
+                .zip(&want)
+                .map(|(g, w)| (g - w).abs() / (1.0 + w.abs()))
+                .fold(0f32, f32::max);
+            assert!(
+                worst <= bound,
+                "{variant} {precision}: {key} off by {worst}"
+            );
+            assert!(
+                worst > 1e-5,
+                "{variant} {precision}: f32 results, not in effect"
+            );
+        }
+    }
+}

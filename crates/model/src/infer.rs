@@ -72,9 +72,18 @@ pub fn config_a_for(weights: &TensorMap, legacy_red_mask: bool) -> ModelAConfig 
     c
 }
 
-/// Run variant A on `inputs`, returning the output tensors.
+/// The device a network's parameters live on (the CPU for a network without any).
+fn device_of<M: burn::module::Module>(model: &M) -> burn::tensor::Device {
+    model
+        .devices()
+        .into_iter()
+        .next()
+        .unwrap_or_else(crate::cpu)
+}
+
+/// Run variant A on `inputs` on the network's device, returning the output tensors (f32).
 pub fn infer_a(model: &RedMotionA, inputs: &ModelAInputs) -> Result<(TensorMap, Vec<usize>)> {
-    let device = crate::cpu();
+    let device = device_of(model);
     let batch = inputs.to_batch(model.config(), &device)?;
     let out = model.forward(&batch);
     let [b, k, p, _] = out.traj.dims();
@@ -96,9 +105,9 @@ pub fn infer_a(model: &RedMotionA, inputs: &ModelAInputs) -> Result<(TensorMap, 
     Ok((m, non_finite))
 }
 
-/// Run variant B on `inputs`, returning the output tensors.
+/// Run variant B on `inputs` on the network's device, returning the output tensors (f32).
 pub fn infer_b(model: &RedMotionB, inputs: &ModelBInputs) -> Result<(TensorMap, Vec<usize>)> {
-    let device = crate::cpu();
+    let device = device_of(model);
     let batch = inputs.to_batch(model.config(), &device)?;
     let out = model.forward(&batch);
     let [_, s, nt, k] = out.conf_logits.dims();
@@ -122,29 +131,39 @@ pub fn infer_b(model: &RedMotionB, inputs: &ModelBInputs) -> Result<(TensorMap, 
 }
 
 /// `redmotion infer --variant a|b --weights FILE --inputs FILE.safetensors --out FILE.safetensors
-/// [--legacy-red-mask]`. Weights: safetensors or Lightning `.ckpt` with the reference keys.
-/// `legacy_red_mask` only affects variant A.
+/// [--legacy-red-mask] [--device D] [--precision P]`. Weights: safetensors or Lightning `.ckpt`
+/// with the reference keys. `legacy_red_mask` only affects variant A. The network runs on
+/// `device` in `precision` ([`crate::precision`]; chosen before the device's first tensor).
 pub fn run(
     variant: Variant,
     weights_path: &Path,
     inputs_path: &Path,
     out_path: &Path,
     legacy_red_mask: bool,
+    device: crate::device::DeviceSpec,
+    precision: crate::precision::Precision,
 ) -> Result<InferSummary> {
-    let device = crate::cpu();
+    use crate::precision::cast_float_params;
+    let device = crate::precision::device_in(device, precision)?;
     let weights = TensorMap::read_weights(weights_path)?;
     let inputs = TensorMap::read_safetensors(inputs_path)?;
     let (map, non_finite_rows, rows) = match variant {
         Variant::A => {
             let cfg = config_a_for(&weights, legacy_red_mask);
-            let model = RedMotionA::from_tensors(&cfg, &weights, &device)?;
+            let model = cast_float_params(
+                RedMotionA::from_tensors(&cfg, &weights, &device)?,
+                precision,
+            );
             let x = ModelAInputs::from_tensors(&inputs)?;
             let (m, nf) = infer_a(&model, &x)?;
             (m, nf, x.batch)
         }
         Variant::B => {
             let cfg = ModelBConfig::tra_dec_b();
-            let model = RedMotionB::from_tensors(&cfg, &weights, &device)?;
+            let model = cast_float_params(
+                RedMotionB::from_tensors(&cfg, &weights, &device)?,
+                precision,
+            );
             let x = ModelBInputs::from_tensors(&inputs, &cfg)?;
             let (m, nf) = infer_b(&model, &x)?;
             (m, nf, x.n_batch())

@@ -29,6 +29,13 @@ pub struct Args {
     /// Variant A only: the reference's inverted RED-token mask (NaN where it gives NaN).
     #[arg(long)]
     pub legacy_red_mask: bool,
+    /// Device: cpu, cuda:N, vulkan:N or vulkan:cpu (GPU kinds need a build with `--features
+    /// model/cuda` or `model/vulkan`); default $REDMOTION_DEVICE, else cpu.
+    #[arg(long)]
+    pub device: Option<model::device::DeviceSpec>,
+    /// Float type of the network: f32 (the reference's), bf16 or f16.
+    #[arg(long, default_value = "f32")]
+    pub precision: model::precision::Precision,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -42,6 +49,8 @@ pub fn run(args: Args) -> Result<()> {
         &args.inputs,
         &args.out,
         args.legacy_red_mask,
+        crate::predictors::device_or_env(args.device)?,
+        args.precision,
     )?;
     let mut text = format!(
         "{}: {} rows, wrote {}\n",
