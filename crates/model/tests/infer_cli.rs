@@ -1,7 +1,9 @@
 //! `model::infer::run` end to end on the fixtures (what `redmotion infer` calls).
 
 use model::TensorMap;
+use model::device::DeviceSpec;
 use model::infer::{Variant, run};
+use model::precision::Precision;
 
 fn max_abs(a: &[f32], b: &[f32]) -> f32 {
     a.iter()
@@ -24,7 +26,16 @@ fn infer_a_and_b_write_fixture_named_outputs() {
     std::fs::create_dir_all(&dir).unwrap();
 
     let oa = dir.join("a.safetensors");
-    let s = run(Variant::A, &wa, &ia, &oa, false).unwrap();
+    let s = run(
+        Variant::A,
+        &wa,
+        &ia,
+        &oa,
+        false,
+        DeviceSpec::Cpu,
+        Precision::F32,
+    )
+    .unwrap();
     assert_eq!(s.written, vec!["conf_logits", "conf_softmax", "traj"]);
     assert!(s.non_finite_rows.is_empty());
     let got = TensorMap::read_safetensors(&oa).unwrap();
@@ -38,7 +49,16 @@ fn infer_a_and_b_write_fixture_named_outputs() {
         assert!(e < 1e-3, "{n}: {e}");
     }
     let ol = dir.join("al.safetensors");
-    let s = run(Variant::A, &wa, &ia, &ol, true).unwrap();
+    let s = run(
+        Variant::A,
+        &wa,
+        &ia,
+        &ol,
+        true,
+        DeviceSpec::Cpu,
+        Precision::F32,
+    )
+    .unwrap();
     assert_eq!(
         s.non_finite_rows,
         vec![1],
@@ -46,7 +66,16 @@ fn infer_a_and_b_write_fixture_named_outputs() {
     );
 
     let ob = dir.join("b.safetensors");
-    let s = run(Variant::B, &wb, &ib, &ob, false).unwrap();
+    let s = run(
+        Variant::B,
+        &wb,
+        &ib,
+        &ob,
+        false,
+        DeviceSpec::Cpu,
+        Precision::F32,
+    )
+    .unwrap();
     assert_eq!(
         s.written,
         vec!["conf_logits", "conf_softmax", "pred", "valid"]
@@ -66,7 +95,16 @@ fn infer_a_and_b_write_fixture_named_outputs() {
         want.get("valid").unwrap().to_bool()
     );
     assert!(
-        run(Variant::B, &wa, &ib, &ob, false).is_err(),
+        run(
+            Variant::B,
+            &wa,
+            &ib,
+            &ob,
+            false,
+            DeviceSpec::Cpu,
+            Precision::F32
+        )
+        .is_err(),
         "A weights into B must be a typed error"
     );
     std::fs::remove_dir_all(&dir).ok();
