@@ -320,17 +320,27 @@ pub fn synthetic_b(c: &ModelBConfig, agents: usize) -> ModelBInputs {
     }
 }
 
+/// The median of sorted `v` (0 when empty; the mean of the middle two for an even count).
+fn median_of_sorted(v: &[f64]) -> f64 {
+    match v.len() {
+        0 => 0.0,
+        n if !n.is_multiple_of(2) => v[n / 2],
+        n => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+/// The median of `v` (0 when empty; the mean of the middle two for an even count).
+pub fn median(v: &[f64]) -> f64 {
+    let mut sorted = v.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    median_of_sorted(&sorted)
+}
+
 /// (median, mean, min, max, population std) of `ms`.
 fn stats(mut ms: Vec<f64>) -> (f64, f64, f64, f64, f64) {
     ms.sort_by(f64::total_cmp);
     let n = ms.len().max(1) as f64;
-    let median = if ms.is_empty() {
-        0.0
-    } else if !ms.len().is_multiple_of(2) {
-        ms[ms.len() / 2]
-    } else {
-        0.5 * (ms[ms.len() / 2 - 1] + ms[ms.len() / 2])
-    };
+    let median = median_of_sorted(&ms);
     let mean = ms.iter().sum::<f64>() / n;
     let std = (ms.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
     (

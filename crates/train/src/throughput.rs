@@ -206,14 +206,7 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
             step_ms.push(ms);
         }
     }
-    let mut sorted = step_ms.clone();
-    sorted.sort_by(f64::total_cmp);
-    let n = sorted.len();
-    let median = if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-    };
+    let median = model::bench::median(&step_ms);
     let agents_per_step = match &batch {
         Batch::A(b) => b.size,
         Batch::B(b) => b.size * features::b::preprocess::N_TARGET,
