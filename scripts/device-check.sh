@@ -18,7 +18,13 @@
 #
 # Why two stages: the GPU machines of this workplace have no Rust toolchain and no network,
 # so the binaries are built on a CPU machine and carried (.devcheck/, at most 64 MiB with the
-# fixtures: PARITY=a or PARITY=b keeps one model's fixtures only). With FEATURE=cuda the build
+# fixtures: PARITY=a or PARITY=b keeps one model's fixtures only).
+# KNOWN PROBLEM (measured 2026-12-14, FEATURE=vulkan): one stripped test binary is 97 MiB
+# (17 MiB with xz -6), and the fixtures are 50 MiB (A, of which model-a.safetensors 47 MiB) or
+# 35 MiB (B). So this bundle (5 test binaries + redmotion) cannot travel as it is. What would
+# fit, per device call (each call has its own 64 MiB): one test binary holding every parity
+# test, xz-compressed, with the B fixtures (~52 MiB); the A parity and the benchmarks
+# (redmotion, xz) in further calls. Not done yet. With FEATURE=cuda the build
 # itself needs the LLVM bundle of tracel-llvm-bundler in ~/.local/share/tracel/ (downloaded at
 # build time; see crates/model/Cargo.toml). FEATURE=vulkan builds offline and needs the Vulkan
 # loader on the GPU machine, which `prepare` downloads as Debian packages.
