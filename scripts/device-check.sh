@@ -6,31 +6,34 @@
 #   scripts/device-check.sh run       run what .devcheck/ holds (the GPU machine; no cargo needed)
 #   scripts/device-check.sh           both, on a GPU machine that has cargo
 #
-# Parity tolerances: the fixture README's, times REDMOTION_PARITY_TOL_SCALE (default 1; say which
-# factor a GPU needed when you report it).
-#
 # Settings (environment):
 #   FEATURE  cuda | vulkan                    (default cuda)
 #   DEVICE   the device to test, e.g. cuda:0  (default cuda:0 or vulkan:0 after FEATURE)
-#   PARITY   a | b | all: which parity fixtures to bundle and run (default all)
+#   PARITY   b | a | none: which model's parity fixtures to bundle and run (default b)
+#   BENCH    1 | 0: bundle and run `redmotion bench --paper` and `bench --train` (default 0)
 #   SHARED   the shared folder with fixtures/ (default ../shared)
 #   OUT      where results go (default ./devcheck-out)
 #
-# Why two stages: the GPU machines of this workplace have no Rust toolchain and no network,
-# so the binaries are built on a CPU machine and carried (.devcheck/, at most 64 MiB with the
-# fixtures: PARITY=a or PARITY=b keeps one model's fixtures only).
-# KNOWN PROBLEM (measured 2026-12-14, FEATURE=vulkan): one stripped test binary is 97 MiB
-# (17 MiB with xz -6), and the fixtures are 50 MiB (A, of which model-a.safetensors 47 MiB) or
-# 35 MiB (B). So this bundle (5 test binaries + redmotion) cannot travel as it is. What would
-# fit, per device call (each call has its own 64 MiB): one test binary holding every parity
-# test, xz-compressed, with the B fixtures (~52 MiB); the A parity and the benchmarks
-# (redmotion, xz) in further calls. Not done yet. With FEATURE=cuda the build
+# Why two stages: the GPU machines of this workplace have no Rust toolchain and no network, so
+# the binaries are built on a CPU machine and carried (.devcheck/), at most 64 MiB per device
+# call, and `../shared` does not travel. Sizes (measured 2026-12-14, FEATURE=vulkan): a test
+# binary with a GPU backend is ~97 MiB stripped, ~17 MiB with xz; the fixtures are 35 MiB for B
+# and 50 MiB for A (model-a.safetensors alone 47 MiB). So the bundle holds ONE test binary,
+# tests/on_device.rs (every device-dependent model test; cargo feature `device-check`), xz-packed,
+# and one model's fixtures; the benchmarks go in a call of their own:
+#   call 1: PARITY=b BENCH=0    (~52 MiB: on_device + B fixtures)
+#   call 2: PARITY=none BENCH=1 (on_device for the precision test + redmotion, both xz)
+#   PARITY=a is ~67 MiB: over the limit, as long as the A weights are 47 MiB.
+# `prepare` prints the bundle's size and warns above 64 MiB. With FEATURE=cuda the build
 # itself needs the LLVM bundle of tracel-llvm-bundler in ~/.local/share/tracel/ (downloaded at
 # build time; see crates/model/Cargo.toml). FEATURE=vulkan builds offline and needs the Vulkan
 # loader on the GPU machine, which `prepare` downloads as Debian packages.
 #
-# The run stage keeps to 5 minutes: every step has its own timeout, and their sum is 300 s
-# (LIMIT_SCALE=k multiplies them, for slow devices such as a software Vulkan:
+# Parity tolerances: the fixture README's, times REDMOTION_PARITY_TOL_SCALE (default 1; say which
+# factor a GPU needed when you report it).
+#
+# The run stage keeps to 5 minutes: every step has its own timeout, and their sum is at most
+# 300 s (LIMIT_SCALE=k multiplies them, for slow devices such as a software Vulkan:
 #   FEATURE=vulkan DEVICE=vulkan:cpu LIMIT_SCALE=20 scripts/device-check.sh
 # would check the GPU code paths without a GPU; with Mesa's lavapipe 22.3.6 / 25.0.7 the first
 # cubecl kernel segfaults in the driver, so that does not work yet).
@@ -45,8 +48,10 @@ case "$FEATURE" in
   vulkan) DEVICE=${DEVICE:-vulkan:0} ;;
   *) echo "FEATURE must be cuda or vulkan, not '$FEATURE'" >&2; exit 2 ;;
 esac
-PARITY=${PARITY:-all}
-case "$PARITY" in a|b|all) ;; *) echo "PARITY must be a, b or all, not '$PARITY'" >&2; exit 2 ;; esac
+PARITY=${PARITY:-b}
+case "$PARITY" in a|b|none) ;; *) echo "PARITY must be a, b or none, not '$PARITY'" >&2; exit 2 ;; esac
+BENCH=${BENCH:-0}
+case "$BENCH" in 0|1) ;; *) echo "BENCH must be 0 or 1, not '$BENCH'" >&2; exit 2 ;; esac
 SHARED=${SHARED:-../shared}
 OUT=${OUT:-$PWD/devcheck-out}
 BUNDLE=.devcheck
@@ -60,9 +65,9 @@ prepare() {
   rm -rf "$BUNDLE" && mkdir -p "$BUNDLE/bin"
   grep -qx '/.devcheck/' .git/info/exclude 2>/dev/null || echo '/.devcheck/' >> .git/info/exclude
   local target=${CARGO_TARGET_DIR:-target}
-  # Test binaries: the library's unit tests (device parsing) and the integration tests.
-  cargo test --release -p model --features "$FEATURE" --no-run --message-format=json \
-      --lib --test parity_a --test parity_a_train --test parity_b --test mixed_precision > "$BUNDLE/build.json" || return 1
+  # One test binary with every device-dependent model test (tests/on_device.rs).
+  cargo test --release -p model --features "$FEATURE device-check" --no-run --message-format=json \
+      --test on_device > "$BUNDLE/build.json" || return 1
   python3 - "$BUNDLE" <<'EOF' || return 1
 import json, shutil, sys
 bundle = sys.argv[1]
@@ -70,19 +75,21 @@ for line in open(f"{bundle}/build.json"):
     msg = json.loads(line)
     exe = msg.get("executable")
     if msg.get("reason") == "compiler-artifact" and exe and msg["profile"]["test"]:
-        kind, name = msg["target"]["kind"][0], msg["target"]["name"]
-        shutil.copy(exe, f"{bundle}/bin/{'device' if kind == 'lib' else name}")
+        shutil.copy(exe, f"{bundle}/bin/{msg['target']['name']}")
 EOF
-  cargo build --release -p redmotion --features "model/$FEATURE" || return 1
-  cp "$target/release/redmotion" "$BUNDLE/bin/"
-  strip "$BUNDLE"/bin/* 2>/dev/null || true
+  if [ "$BENCH" = 1 ]; then
+    cargo build --release -p redmotion --features "model/$FEATURE" || return 1
+    cp "$target/release/redmotion" "$BUNDLE/bin/"
+  fi
+  strip "$BUNDLE"/bin/* || return 1
+  xz -T0 -6 "$BUNDLE"/bin/* || return 1
   # Fixtures, under the layout testdata expects (REDMOTION_SHARED points here at run time).
   mkdir -p "$BUNDLE/shared/fixtures/model"
   local f files=()
-  [ "$PARITY" != b ] && files+=(model-a.safetensors a-inputs.safetensors a-outputs-fixed.safetensors
-                                a-outputs-legacy.safetensors a-grads.safetensors a-barlow.safetensors)
-  [ "$PARITY" != a ] && files+=(model-b.safetensors b-inputs.safetensors b-outputs.safetensors)
-  for f in "${files[@]}"; do
+  [ "$PARITY" = a ] && files+=(model-a.safetensors a-inputs.safetensors a-outputs-fixed.safetensors
+                               a-outputs-legacy.safetensors a-grads.safetensors a-barlow.safetensors)
+  [ "$PARITY" = b ] && files+=(model-b.safetensors b-inputs.safetensors b-outputs.safetensors)
+  for f in ${files[@]+"${files[@]}"}; do
     cp "$SHARED/fixtures/model/$f" "$BUNDLE/shared/fixtures/model/" || return 1
   done
   if [ "$FEATURE" = vulkan ]; then
@@ -92,10 +99,11 @@ EOF
     # shellcheck disable=SC2086
     apt-get $o update -qq && (cd "$BUNDLE/gl" && apt-get $o download libvulkan1) || return 1
   fi
-  printf 'FEATURE=%s\nDEVICE=%s\nPARITY=%s\n' "$FEATURE" "$DEVICE" "$PARITY" > "$BUNDLE/settings"
+  rm -f "$BUNDLE/build.json"
+  printf 'FEATURE=%s\nDEVICE=%s\nPARITY=%s\nBENCH=%s\n' "$FEATURE" "$DEVICE" "$PARITY" "$BENCH" > "$BUNDLE/settings"
   du -sh "$BUNDLE"/* "$BUNDLE"
   local mib=$(( $(du -sk "$BUNDLE" | cut -f1) / 1024 ))
-  [ "$mib" -le 64 ] || echo "warning: $BUNDLE is $mib MiB, over the 64 MiB carry limit: use PARITY=a or PARITY=b" >&2
+  [ "$mib" -le 64 ] || echo "warning: $BUNDLE is $mib MiB, over the 64 MiB carry limit (see the header)" >&2
 }
 
 # step NAME SECONDS CMD...: run with a timeout, log to $OUT/NAME.log, record rc and time.
@@ -118,36 +126,49 @@ run() {
   fi
   [ -n "$DEVICE_GIVEN" ] && DEVICE=$DEVICE_GIVEN
   mkdir -p "$OUT" && : > "$OUT/summary.txt"
-  echo "device check: FEATURE=$FEATURE DEVICE=$DEVICE PARITY=$PARITY $(date -u +%FT%TZ)" | tee -a "$OUT/summary.txt"
+  echo "device check: FEATURE=$FEATURE DEVICE=$DEVICE PARITY=$PARITY BENCH=$BENCH $(date -u +%FT%TZ)" | tee -a "$OUT/summary.txt"
   if compgen -G "$BUNDLE/gl/*.deb" > /dev/null; then
     for f in "$BUNDLE"/gl/*.deb; do dpkg -x "$f" /; done
     ldconfig
   fi
   local icd=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
   [ -z "${VK_DRIVER_FILES:-}" ] && [ -f "$icd" ] && export VK_DRIVER_FILES=$icd
+  # Unpack the binaries (xz, or Python's lzma where the machine has no xz).
+  local z
+  for z in "$BUNDLE"/bin/*.xz; do
+    [ -e "$z" ] || continue
+    if command -v xz > /dev/null; then xz -dkf "$z"; else
+      python3 -c 'import lzma, shutil, sys; shutil.copyfileobj(lzma.open(sys.argv[1]), open(sys.argv[1][:-3], "wb"))' "$z"
+    fi || return 1
+    chmod +x "${z%.xz}"
+  done
   step gpu 10 nvidia-smi
   export REDMOTION_DEVICE=$DEVICE REDMOTION_SHARED=$PWD/$BUNDLE/shared RUST_BACKTRACE=1
   # CI=true: a missing fixture fails instead of skipping.
   export CI=true
   local fails=0
-  step unit 15 "$BUNDLE/bin/device" --test-threads=1 device:: || fails=$((fails + 1))
-  step mixed_precision 30 "$BUNDLE/bin/mixed_precision" --nocapture || fails=$((fails + 1))
-  if [ "$PARITY" != b ]; then
-    step parity_a 40 "$BUNDLE/bin/parity_a" --nocapture --test-threads=1 || fails=$((fails + 1))
+  local t="$BUNDLE/bin/on_device"
+  step mixed_precision 30 "$t" --nocapture mixed_precision:: || fails=$((fails + 1))
+  if [ "$PARITY" = a ]; then
+    step parity_a 40 "$t" --nocapture --test-threads=1 parity_a:: || fails=$((fails + 1))
     # Gradients of the NLL and the Barlow Twins loss against the reference's.
-    step parity_a_train 30 "$BUNDLE/bin/parity_a_train" --nocapture --test-threads=1 || fails=$((fails + 1))
+    step parity_a_train 30 "$t" --nocapture --test-threads=1 parity_a_train:: || fails=$((fails + 1))
   fi
-  if [ "$PARITY" != a ]; then
-    step parity_b 40 "$BUNDLE/bin/parity_b" --nocapture --test-threads=1 || fails=$((fails + 1))
+  if [ "$PARITY" = b ]; then
+    # The .ckpt copy of the B weights stays home (24 MiB): skip the one test that reads it.
+    step parity_b 40 "$t" --nocapture --test-threads=1 parity_b:: \
+        --skip model_b_ckpt_and_safetensors_hold_the_same_weights || fails=$((fails + 1))
   fi
-  # The paper's latency table: mean ± std of 7 runs x 10 loops, 1/8/64 agents, both variants.
-  step bench 85 "$BUNDLE/bin/redmotion" bench --paper --device "$DEVICE" || fails=$((fails + 1))
-  # Training samples/s of both paper presets at their batch sizes (A 32 agents, B 28 scenes;
-  # TRAIN_BATCH overrides, e.g. for a small device).
-  step train_bench 50 "$BUNDLE/bin/redmotion" bench --train --train-steps 5 \
-      ${TRAIN_BATCH:+--train-batch "$TRAIN_BATCH"} --device "$DEVICE" || fails=$((fails + 1))
-  cp "$OUT/bench.log" "$OUT/bench.txt" 2>/dev/null
-  cp "$OUT/train_bench.log" "$OUT/train_bench.txt" 2>/dev/null
+  if [ "$BENCH" = 1 ]; then
+    # The paper's latency table: mean ± std of 7 runs x 10 loops, 1/8/64 agents, both variants.
+    step bench 100 "$BUNDLE/bin/redmotion" bench --paper --device "$DEVICE" || fails=$((fails + 1))
+    # Training samples/s of both paper presets at their batch sizes (A 32 agents, B 28 scenes;
+    # TRAIN_BATCH overrides, e.g. for a small device).
+    step train_bench 90 "$BUNDLE/bin/redmotion" bench --train --train-steps 5 \
+        ${TRAIN_BATCH:+--train-batch "$TRAIN_BATCH"} --device "$DEVICE" || fails=$((fails + 1))
+    cp "$OUT/bench.log" "$OUT/bench.txt" 2>/dev/null
+    cp "$OUT/train_bench.log" "$OUT/train_bench.txt" 2>/dev/null
+  fi
   echo "device check done: $fails step(s) failed" | tee -a "$OUT/summary.txt"
   [ "$fails" -eq 0 ]
 }

@@ -147,12 +147,22 @@ fn run_child(dtype: &str, weights: &Path) {
     println!("\n{LOSS_TAG}{loss}");
 }
 
+/// The libtest name of the test below: its module path without the crate, so that the filter
+/// also matches inside `tests/on_device.rs`, which includes this file as a module.
+fn own_test_name() -> String {
+    let prefix = module_path!()
+        .split_once("::")
+        .map(|(_, inner)| format!("{inner}::"))
+        .unwrap_or_default();
+    format!("{prefix}reduced_precision_loss_stays_close_to_f32")
+}
+
 /// Run this test binary again, filtered to this test, in child mode for `dtype`.
 fn child_loss(dtype: &str, weights: &Path) -> f32 {
     let exe = std::env::current_exe().expect("test binary path");
     let out = Command::new(exe)
         .args([
-            "reduced_precision_loss_stays_close_to_f32",
+            own_test_name().as_str(),
             "--exact",
             "--nocapture",
             "--test-threads=1",

@@ -31,9 +31,12 @@ fn model_b_ckpt_and_safetensors_hold_the_same_weights() {
     assert_eq!(ck.tensors, st.tensors);
 }
 
+// The weights come from the safetensors copy so that the device check can carry them without
+// the 24 MiB Lightning checkpoint; `model_b_ckpt_and_safetensors_hold_the_same_weights` and the
+// CLI's `infer_b_from_the_lightning_checkpoint_matches_the_reference` cover the `.ckpt` path.
 #[test]
 fn model_b_outputs_intermediates_loss_and_mpa() {
-    let Some((m, x, inputs, want)) = setup("fixtures/model/model-b.ckpt") else {
+    let Some((m, x, inputs, want)) = setup("fixtures/model/model-b.safetensors") else {
         return;
     };
     let device = common::device();
