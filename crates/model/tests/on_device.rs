@@ -4,6 +4,9 @@
 //! feature (`cargo test -p model --features vulkan,device-check --test on_device`); CI runs the
 //! same tests as their own binaries. Filter with the module name, e.g. `parity_b::`.
 
+// Each included file declares its own `mod common;` (as it must when it is its own binary).
+#![allow(clippy::duplicate_mod)]
+
 #[path = "mixed_precision.rs"]
 mod mixed_precision;
 #[path = "parity_a.rs"]
