@@ -6,6 +6,18 @@ fn redmotion() -> Command {
     Command::cargo_bin("redmotion").expect("binary built")
 }
 
+/// Standard output of `redmotion ARGS`, which must succeed.
+fn stdout_of(args: &[&str]) -> String {
+    let out = redmotion().args(args).assert().success();
+    String::from_utf8(out.get_output().stdout.clone()).unwrap()
+}
+
+/// Standard error of `redmotion ARGS`, which must fail.
+fn stderr_of_failure(args: &[&str]) -> String {
+    let out = redmotion().args(args).assert().failure();
+    String::from_utf8_lossy(&out.get_output().stderr).into_owned()
+}
+
 #[test]
 fn version_and_help() {
     let out = redmotion().arg("--version").assert().success();
@@ -393,23 +405,19 @@ fn render_a_synthetic_scene_with_predictions() {
 
 #[test]
 fn bench_times_runs_of_loops_beside_the_paper_table() {
-    let out = redmotion()
-        .args([
-            "bench",
-            "--agents",
-            "1",
-            "--variants",
-            "a",
-            "--runs",
-            "2",
-            "--loops",
-            "3",
-            "--device",
-            "cpu",
-        ])
-        .assert()
-        .success();
-    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    let text = stdout_of(&[
+        "bench",
+        "--agents",
+        "1",
+        "--variants",
+        "a",
+        "--runs",
+        "2",
+        "--loops",
+        "3",
+        "--device",
+        "cpu",
+    ]);
     let row = text
         .lines()
         .find(|l| l.starts_with("A "))
@@ -420,42 +428,30 @@ fn bench_times_runs_of_loops_beside_the_paper_table() {
         "the paper's A100 mean ± std: {row}"
     );
     assert!(text.contains("device: cpu"), "{text}");
-    let out = redmotion()
-        .args(["bench", "--loops", "0"])
-        .assert()
-        .failure();
-    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    let err = stderr_of_failure(&["bench", "--loops", "0"]);
     assert!(err.contains("at least 1"), "{err}");
 }
 
 #[test]
 fn bench_train_reports_samples_per_second() {
-    let out = redmotion()
-        .args([
-            "bench",
-            "--train",
-            "--variants",
-            "a",
-            "--train-batch",
-            "2",
-            "--train-steps",
-            "1",
-            "--devices",
-            "cpu,cpu",
-        ])
-        .assert()
-        .success();
-    let text = String::from_utf8(out.get_output().stdout.clone()).unwrap();
+    let text = stdout_of(&[
+        "bench",
+        "--train",
+        "--variants",
+        "a",
+        "--train-batch",
+        "2",
+        "--train-steps",
+        "1",
+        "--devices",
+        "cpu,cpu",
+    ]);
     assert!(
         text.contains("train paper-a") && text.contains("batch 2 on cpu,cpu"),
         "{text}"
     );
     assert!(text.contains("samples/s"), "{text}");
-    let out = redmotion()
-        .args(["bench", "--train-steps", "2"])
-        .assert()
-        .failure();
-    let err = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    let err = stderr_of_failure(&["bench", "--train-steps", "2"]);
     assert!(err.contains("--train"), "{err}");
 }
 

@@ -121,26 +121,26 @@ pub fn cast_float_params<M: Module>(module: M, precision: Precision) -> M {
     module.map(&mut Cast(precision.float_dtype()))
 }
 
-/// The dtypes of `module`'s float parameters, each with how many parameters have it.
-pub fn float_param_dtypes<M: Module>(module: &M) -> Vec<(DType, usize)> {
-    struct Dtypes(Vec<(DType, usize)>);
-    impl burn::module::ModuleVisitor for Dtypes {
-        fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-            let dtype = p.val().dtype();
-            match self.0.iter_mut().find(|(d, _)| *d == dtype) {
-                Some((_, n)) => *n += 1,
-                None => self.0.push((dtype, 1)),
-            }
-        }
-    }
-    let mut v = Dtypes(Vec::new());
-    module.visit(&mut v);
-    v.0
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The dtypes of `module`'s float parameters, each with how many parameters have it.
+    fn float_param_dtypes<M: Module>(module: &M) -> Vec<(DType, usize)> {
+        struct Dtypes(Vec<(DType, usize)>);
+        impl burn::module::ModuleVisitor for Dtypes {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                let dtype = p.val().dtype();
+                match self.0.iter_mut().find(|(d, _)| *d == dtype) {
+                    Some((_, n)) => *n += 1,
+                    None => self.0.push((dtype, 1)),
+                }
+            }
+        }
+        let mut v = Dtypes(Vec::new());
+        module.visit(&mut v);
+        v.0
+    }
 
     #[test]
     fn names_parse_and_round_trip() {
