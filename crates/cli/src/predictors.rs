@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use features::a::tokens::TokenOptions;
 use scene::Scenario;
 
@@ -83,7 +83,7 @@ pub fn load_predictor(
     let loaded = train::load_model(path, config.as_ref())
         .with_context(|| format!("loading the network from {}", path.display()))?;
     // Token options as the run trained with them; the reference's for imported weights.
-    let tokens = run_token_options(path).unwrap_or_default();
+    let tokens = run_token_options(path)?.unwrap_or_default();
     match loaded {
         train::LoadedModel::A { model, .. } => Ok(Box::new(predict::ModelAPredictor::new(
             cast_float_params(model.to_device(&dev), precision),
@@ -102,24 +102,38 @@ pub fn load_predictor(
                 dev,
             )))
         }
-        train::LoadedModel::B { .. } => bail!(
-            "predicting with variant B needs the variant-B feature pipeline, which does not \
-             produce scene-level inputs yet; use a variant-A checkpoint or `redmotion infer` \
-             on B input tensors"
-        ),
+        // The reference's submission chain: 8 targets per scene, MPA rescoring on.
+        train::LoadedModel::B { model, .. } => Ok(Box::new(predict::ModelBPredictor::new(
+            cast_float_params(model.to_device(&dev), precision),
+            scenes_per_forward(batch_size),
+            true,
+            dev,
+        ))),
     }
 }
 
+/// Scenes per variant-B forward for `batch_size` samples: each scene brings
+/// [`features::b::preprocess::N_TARGET`] target samples.
+pub fn scenes_per_forward(batch_size: usize) -> usize {
+    (batch_size / features::b::preprocess::N_TARGET).max(1)
+}
+
 /// The variant-A token options of the run that `path` belongs to (a run folder or one of its
-/// checkpoint folders), if it is one.
-fn run_token_options(path: &Path) -> Option<TokenOptions> {
+/// checkpoint folders); `None` for weights outside a run (imported reference weights).
+fn run_token_options(path: &Path) -> Result<Option<TokenOptions>> {
     let run = if path.join("config.toml").is_file() {
         path.to_path_buf()
     } else {
-        path.parent()?.parent()?.to_path_buf()
+        match path.parent().and_then(Path::parent) {
+            Some(run) if run.join("config.toml").is_file() => run.to_path_buf(),
+            _ => return Ok(None),
+        }
     };
-    let cfg = train::run::run_config(&run).ok()?;
-    Some(train::data::a_options(&cfg.data).tokens)
+    // A run whose configuration cannot be read is an error, not the reference's defaults:
+    // the network would see other tokens than it trained on.
+    let cfg = train::run::run_config(&run)
+        .with_context(|| format!("reading the run configuration of {}", run.display()))?;
+    Ok(Some(train::data::a_options(&cfg.data).tokens))
 }
 
 /// Calls `f` with chunks of at most `chunk` scenes of all `inputs`, streaming.

@@ -27,6 +27,9 @@ pub enum ProblemKind {
     HeaderFieldMissing { field: &'static str },
     /// An optional header field is unset (reported as a warning).
     HeaderFieldRecommended { field: &'static str },
+    /// `num_model_parameters` is not an integer with an optional multiplier suffix
+    /// (K, M, B, T), the form the official proto asks for (e.g. "200K").
+    MalformedParameterCount { value: String },
     /// `submission_type` is not MOTION_PREDICTION or INTERACTION_PREDICTION.
     InvalidSubmissionType { value: Option<i32> },
     /// A shard of the archive has a different header than the first shard.
@@ -111,6 +114,11 @@ impl fmt::Display for ProblemKind {
             HeaderFieldRecommended { field } => {
                 write!(f, "header field {field} is not set (recommended)")
             }
+            MalformedParameterCount { value } => write!(
+                f,
+                "num_model_parameters is {value:?}, expected an integer with an optional \
+                 multiplier suffix K, M, B or T (e.g. \"200K\")"
+            ),
             InvalidSubmissionType { value } => write!(
                 f,
                 "submission_type is {value:?}, expected MOTION_PREDICTION (1) or INTERACTION_PREDICTION (2)"
@@ -316,20 +324,13 @@ impl ScenarioRequirements {
 
 fn check_header(report: &mut ValidationReport, s: &MotionChallengeSubmission) -> SubmissionType {
     let unset = |v: &Option<String>| v.as_deref().is_none_or(|v| v.trim().is_empty());
+    // The official proto (motion_submission.proto) marks these "REQUIRED for a valid
+    // submission"; the three flags and the parameter count were added in its 2024 revision.
     let required = [
         ("account_name", unset(&s.account_name)),
         ("unique_method_name", unset(&s.unique_method_name)),
         ("authors", s.authors.iter().all(|a| a.trim().is_empty())),
         ("affiliation", unset(&s.affiliation)),
-    ];
-    for (field, missing) in required {
-        if missing {
-            report.push(None, None, ProblemKind::HeaderFieldMissing { field });
-        }
-    }
-    let recommended = [
-        ("description", unset(&s.description)),
-        ("method_link", unset(&s.method_link)),
         ("uses_lidar_data", s.uses_lidar_data.is_none()),
         ("uses_camera_data", s.uses_camera_data.is_none()),
         (
@@ -337,6 +338,27 @@ fn check_header(report: &mut ValidationReport, s: &MotionChallengeSubmission) ->
             s.uses_public_model_pretraining.is_none(),
         ),
         ("num_model_parameters", unset(&s.num_model_parameters)),
+    ];
+    for (field, missing) in required {
+        if missing {
+            report.push(None, None, ProblemKind::HeaderFieldMissing { field });
+        }
+    }
+    if let Some(v) = s.num_model_parameters.as_deref()
+        && !v.trim().is_empty()
+        && !is_parameter_count(v)
+    {
+        report.push(
+            None,
+            None,
+            ProblemKind::MalformedParameterCount {
+                value: v.to_string(),
+            },
+        );
+    }
+    let recommended = [
+        ("description", unset(&s.description)),
+        ("method_link", unset(&s.method_link)),
     ];
     for (field, missing) in recommended {
         if missing {
@@ -358,6 +380,23 @@ fn check_header(report: &mut ValidationReport, s: &MotionChallengeSubmission) ->
             );
             SubmissionType::MotionPrediction
         }
+    }
+}
+
+/// Whether `v` is a parameter count as the proto documents it: an integer followed by an
+/// optional multiplier suffix (K, M, B, T; either case), e.g. "200K" or "6379371".
+pub fn is_parameter_count(v: &str) -> bool {
+    let digits = v.trim_end_matches(['K', 'M', 'B', 'T', 'k', 'm', 'b', 't']);
+    v.len() - digits.len() <= 1 && !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit())
+}
+
+/// `n` parameters written as the proto asks: an integer and a multiplier suffix, rounded to
+/// the nearest thousand from 10 000 on (6 379 371 -> "6379K"), exact below.
+pub fn format_parameter_count(n: usize) -> String {
+    if n < 10_000 {
+        n.to_string()
+    } else {
+        format!("{}K", (n + 500) / 1000)
     }
 }
 

@@ -113,6 +113,56 @@ fn missing_header_fields() {
 }
 
 #[test]
+fn fields_the_proto_now_requires_are_errors() {
+    let (reqs, mut s) = setup();
+    s.num_model_parameters = None;
+    s.uses_lidar_data = None;
+    s.uses_camera_data = None;
+    s.uses_public_model_pretraining = None;
+    let r = check(&reqs, &s);
+    for field in [
+        "num_model_parameters",
+        "uses_lidar_data",
+        "uses_camera_data",
+        "uses_public_model_pretraining",
+    ] {
+        expect(
+            &r,
+            |k| *k == ProblemKind::HeaderFieldMissing { field },
+            None,
+            None,
+            Severity::Error,
+        );
+    }
+    assert_eq!(r.error_count(), 4, "{}", r.to_text());
+}
+
+#[test]
+fn parameter_counts_follow_the_proto_form() {
+    use metrics::validate::{format_parameter_count, is_parameter_count};
+    for ok in ["0", "200K", "6379K", "7M", "1b", "6379371"] {
+        assert!(is_parameter_count(ok), "{ok}");
+    }
+    for bad in ["", "K", "6.38M", "6379KK", "about 6M", "-5", "6 M"] {
+        assert!(!is_parameter_count(bad), "{bad}");
+    }
+    assert_eq!(format_parameter_count(0), "0");
+    assert_eq!(format_parameter_count(9_999), "9999");
+    assert_eq!(format_parameter_count(6_379_371), "6379K");
+    assert_eq!(format_parameter_count(6_379_500), "6380K");
+    let (reqs, mut s) = setup();
+    s.num_model_parameters = Some("6.38M".into());
+    let r = check(&reqs, &s);
+    expect(
+        &r,
+        |k| matches!(k, ProblemKind::MalformedParameterCount { value } if value == "6.38M"),
+        None,
+        None,
+        Severity::Error,
+    );
+}
+
+#[test]
 fn invalid_submission_type() {
     let (reqs, mut s) = setup();
     s.submission_type = Some(7);

@@ -130,6 +130,158 @@ pub fn infer_b(model: &RedMotionB, inputs: &ModelBInputs) -> Result<(TensorMap, 
     Ok((m, non_finite))
 }
 
+/// One training step's loss and gradients under the fixture names (`a-grads` /
+/// `b-grads`): the loss (`loss.nll_mean` for A; `loss.hptr_nll.{loss, error_pos, error_conf,
+/// counter_traj, counter_conf}` and the hard1 `loss.per_agent.winner` for B), and for every
+/// parameter with a gradient `gradnorm.<key>` (L2 norm accumulated in float64) and
+/// `grad.<key>`, plus `gradnorm.__total__`.
+#[derive(Debug, Clone)]
+pub struct GradSummary {
+    /// The loss the gradients are of.
+    pub loss: f32,
+    /// Parameters that received a gradient.
+    pub parameters: usize,
+    /// sqrt of the sum of every squared gradient norm.
+    pub total_norm: f64,
+}
+
+/// The gradient entries of `grads` (reference keys) added to `map`; returns (count, total norm).
+fn put_grads(map: &mut TensorMap, grads: TensorMap) -> (usize, f64) {
+    let mut total = 0f64;
+    let n = grads.tensors.len();
+    for (key, t) in grads.tensors {
+        let sq: f64 = t.to_f32().iter().map(|v| (*v as f64).powi(2)).sum();
+        total += sq;
+        map.insert(
+            format!("gradnorm.{key}"),
+            HostTensor::f32(vec![], vec![sq.sqrt() as f32]),
+        );
+        map.insert(format!("grad.{key}"), t);
+    }
+    map.insert(
+        "gradnorm.__total__",
+        HostTensor::f32(vec![], vec![total.sqrt() as f32]),
+    );
+    (n, total.sqrt())
+}
+
+/// Variant A's training step on `inputs` (with `future_ego_trajectory.{trajectory,
+/// is_available}`): train-mode forward with dropout 0, batch-mean MotionCNN NLL, backward.
+/// `model` must live on an autodiff device.
+pub fn grads_a(model: &RedMotionA, inputs: &TensorMap) -> Result<(TensorMap, GradSummary)> {
+    use burn::tensor::{Tensor, TensorData};
+    let device = device_of(model);
+    let x = ModelAInputs::from_tensors(inputs)?;
+    let (b, h) = (x.batch, model.config().horizon);
+    let gt = inputs.require(
+        "future_ego_trajectory.trajectory",
+        &[Some(b), Some(h), Some(2)],
+    )?;
+    let av = inputs.require("future_ego_trajectory.is_available", &[Some(b), Some(h)])?;
+    let gt = Tensor::<3>::from_data(TensorData::new(gt.to_f32(), [b, h, 2]), &device);
+    let av = Tensor::<2>::from_data(TensorData::new(av.to_f32(), [b, h]), &device);
+    let out = model.forward_train(&x.to_batch(model.config(), &device)?);
+    let loss = crate::loss::motion_cnn_nll(gt, out.traj, out.conf_logits, av).mean();
+    let value = to_vec(loss.clone())[0];
+    let mut map = TensorMap::new();
+    map.insert("loss.nll_mean", HostTensor::f32(vec![], vec![value]));
+    let (parameters, total_norm) = put_grads(&mut map, model.grads(&loss.backward()));
+    Ok((
+        map,
+        GradSummary {
+            loss: value,
+            parameters,
+            total_norm,
+        },
+    ))
+}
+
+/// Variant B's training step on `inputs` (with `gt_pos`, `gt_valid`, `ref_role`): train-mode
+/// forward with dropout 0, HPTR NLL (hard1, agents with any role), backward. `model` must
+/// live on an autodiff device.
+pub fn grads_b(model: &RedMotionB, inputs: &TensorMap) -> Result<(TensorMap, GradSummary)> {
+    let device = device_of(model);
+    let c = model.config();
+    let x = ModelBInputs::from_tensors(inputs, c)?;
+    let (s, nt, h) = (x.scenes, x.n_target, c.horizon);
+    let gt = inputs.require("gt_pos", &[Some(s), Some(nt), Some(h), Some(2)])?;
+    let valid = inputs.require("gt_valid", &[Some(s), Some(nt), Some(h)])?;
+    let role = inputs.require("ref_role", &[Some(s), Some(nt), Some(3)])?;
+    let has_role: Vec<bool> = role
+        .to_bool()
+        .chunks(3)
+        .map(|r| r.iter().any(|&v| v))
+        .collect();
+    let out = model.forward_train(&x.to_batch(c, &device)?);
+    let [_, _, _, k, hp, f] = out.pred.dims();
+    let nll = crate::loss::hptr_nll(
+        out.pred.reshape([s * nt, k, hp, f]),
+        out.conf_logits.reshape([s * nt, k]),
+        &gt.to_f32(),
+        &valid.to_bool(),
+        &has_role,
+        &device,
+    )?;
+    let value = to_vec(nll.loss.clone())[0];
+    let mut map = TensorMap::new();
+    let scalar = |v: f32| HostTensor::f32(vec![], vec![v]);
+    map.insert("loss.hptr_nll.loss", scalar(value));
+    map.insert(
+        "loss.hptr_nll.error_pos",
+        scalar(to_vec(nll.error_pos.clone())[0]),
+    );
+    map.insert(
+        "loss.hptr_nll.error_conf",
+        scalar(to_vec(nll.error_conf.clone())[0]),
+    );
+    map.insert("loss.hptr_nll.counter_traj", scalar(nll.counter_traj));
+    map.insert("loss.hptr_nll.counter_conf", scalar(nll.counter_conf));
+    map.insert(
+        "loss.per_agent.winner",
+        HostTensor::i64(vec![s, nt], nll.winner.clone()),
+    );
+    let (parameters, total_norm) = put_grads(&mut map, model.grads(&nll.loss.backward()));
+    Ok((
+        map,
+        GradSummary {
+            loss: value,
+            parameters,
+            total_norm,
+        },
+    ))
+}
+
+/// `redmotion infer --grads FILE`: one training step of the reference weights at
+/// `weights_path` on `inputs_path` (which must hold the ground truth), in f32 on `device`'s
+/// autodiff backend, written to `out_path` under the fixture names ([`grads_a`], [`grads_b`]).
+pub fn run_grads(
+    variant: Variant,
+    weights_path: &Path,
+    inputs_path: &Path,
+    out_path: &Path,
+    legacy_red_mask: bool,
+    device: crate::device::DeviceSpec,
+) -> Result<GradSummary> {
+    let device = device.device().autodiff();
+    let weights = TensorMap::read_weights(weights_path)?;
+    let inputs = TensorMap::read_safetensors(inputs_path)?;
+    let (map, summary) = match variant {
+        Variant::A => {
+            let mut cfg = config_a_for(&weights, legacy_red_mask);
+            cfg.dropout = 0.0;
+            grads_a(&RedMotionA::from_tensors(&cfg, &weights, &device)?, &inputs)?
+        }
+        Variant::B => {
+            let mut cfg = ModelBConfig::tra_dec_b();
+            cfg.dropout = 0.0;
+            cfg.geglu_dropout = 0.0;
+            grads_b(&RedMotionB::from_tensors(&cfg, &weights, &device)?, &inputs)?
+        }
+    };
+    map.write_safetensors(out_path)?;
+    Ok(summary)
+}
+
 /// `redmotion infer --variant a|b --weights FILE --inputs FILE.safetensors --out FILE.safetensors
 /// [--legacy-red-mask] [--device D] [--precision P]`. Weights: safetensors or Lightning `.ckpt`
 /// with the reference keys. `legacy_red_mask` only affects variant A. The network runs on

@@ -35,4 +35,16 @@ pub trait Predictor {
     /// Forecasts for `targets[i]` of `scenes[i]`, one [`SceneForecast`] per scene in order,
     /// each holding one [`AgentForecast`] per target in order.
     fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>>;
+
+    /// Targets so far that the predictor could not take and forecast with the
+    /// constant-velocity fallback instead (0 for predictors without one).
+    fn fallbacks(&self) -> usize {
+        0
+    }
+
+    /// Trainable parameters of the network behind the predictor (`None`: not a network).
+    /// Challenge submissions state it in their header (`num_model_parameters`).
+    fn num_parameters(&self) -> Option<usize> {
+        None
+    }
 }

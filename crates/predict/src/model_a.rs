@@ -23,7 +23,7 @@ use crate::targets::Target;
 ///
 /// Targets that the network cannot take — not valid at the current step (no frame can be
 /// built) or of type unset/other (no ego embedding) — are forecast by the constant-velocity
-/// baseline instead, and counted in [`ModelAPredictor::fallbacks`], so that a submission always
+/// baseline instead, and counted in [`Predictor::fallbacks`], so that a submission always
 /// covers every requested object.
 pub struct ModelAPredictor {
     model: ANetwork,
@@ -113,11 +113,6 @@ impl ModelAPredictor {
     /// The network.
     pub fn model(&self) -> &ANetwork {
         &self.model
-    }
-
-    /// Targets forecast by the constant-velocity fallback so far.
-    pub fn fallbacks(&self) -> usize {
-        self.fallbacks.load(Ordering::Relaxed)
     }
 
     /// Whether the network can take this target (valid now, vehicle/pedestrian/cyclist).
@@ -224,6 +219,18 @@ impl ModelAPredictor {
 impl Predictor for ModelAPredictor {
     fn name(&self) -> &str {
         "redmotion-a"
+    }
+
+    fn fallbacks(&self) -> usize {
+        self.fallbacks.load(Ordering::Relaxed)
+    }
+
+    fn num_parameters(&self) -> Option<usize> {
+        use burn::module::Module;
+        Some(match &self.model {
+            ANetwork::RedMotion(m) => m.num_params(),
+            ANetwork::Baseline(m) => m.num_params(),
+        })
     }
 
     fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>> {

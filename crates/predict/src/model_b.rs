@@ -21,7 +21,7 @@ use crate::targets::Target;
 
 /// Variant-B predictor. The reference picks 8 targets per scene (tracks to predict first); a
 /// requested target that is not among them, or that the network marks invalid, is forecast by
-/// the constant-velocity baseline and counted in [`ModelBPredictor::fallbacks`].
+/// the constant-velocity baseline and counted in [`Predictor::fallbacks`].
 pub struct ModelBPredictor {
     model: RedMotionB,
     scenes_per_batch: usize,
@@ -49,12 +49,18 @@ impl ModelBPredictor {
         }
     }
 
-    /// Targets forecast by the constant-velocity fallback so far.
-    pub fn fallbacks(&self) -> usize {
-        self.fallbacks.load(Ordering::Relaxed)
-    }
-
     fn scene_inputs(s: &Scenario) -> Result<BInputs> {
+        // The variant-B features follow the reference's WOMD pipeline (91 steps at 10 Hz, WOMD
+        // map and signal types); the reference's AV2 path (hptr's AV2 packing, 110 steps) is a
+        // different preprocessing that is not implemented.
+        if s.source == scene::SourceFormat::Av2 {
+            return Err(PredictError::Scene {
+                scenario_id: s.id.clone(),
+                what: "variant B (tra-dec) predicts on WOMD data only; the reference's AV2 \
+                       preprocessing is not implemented (use a variant-A network for AV2)"
+                    .into(),
+            });
+        }
         let wrap = |source| PredictError::Features {
             scenario_id: s.id.clone(),
             source,
@@ -160,6 +166,15 @@ impl ModelBPredictor {
 impl Predictor for ModelBPredictor {
     fn name(&self) -> &str {
         "redmotion-b"
+    }
+
+    fn fallbacks(&self) -> usize {
+        self.fallbacks.load(Ordering::Relaxed)
+    }
+
+    fn num_parameters(&self) -> Option<usize> {
+        use burn::module::Module;
+        Some(self.model.num_params())
     }
 
     fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>> {

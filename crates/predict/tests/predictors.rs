@@ -25,12 +25,16 @@ fn small_model(horizon: usize, subsampling: usize) -> RedMotionA {
     RedMotionA::new(&c, &model::cpu()).expect("model")
 }
 
-fn header() -> SubmissionHeader {
+/// A header with every field the validator requires; the parameter count is `p`'s.
+fn header(p: &dyn Predictor) -> SubmissionHeader {
     SubmissionHeader {
         account_name: "test@example.invalid".into(),
         unique_method_name: "test".into(),
         authors: vec!["redmotion tests".into()],
         affiliation: "redmotion".into(),
+        num_model_parameters: metrics::validate::format_parameter_count(
+            p.num_parameters().unwrap_or(0),
+        ),
         ..Default::default()
     }
 }
@@ -176,7 +180,7 @@ fn submissions_of_both_predictors_pass_the_validator() {
         );
         for name in ["sub.binproto", "sub.tar.gz"] {
             let path = dir.join(format!("{}-{name}", p.name()));
-            write_submission(&path, &scenes, &forecasts, &header(), &cfg).unwrap();
+            write_submission(&path, &scenes, &forecasts, &header(p), &cfg).unwrap();
             let loaded = read_submission(&path).unwrap();
             let report = validate(
                 &cfg,
@@ -230,7 +234,14 @@ fn check_av2(scenes: &[Scenario], dir: &std::path::Path) {
     assert_eq!(r.per_scenario.len(), scenes.len());
     assert!(eval.min_ade().is_finite());
     let path = dir.join("av2.parquet");
-    write_submission(&path, scenes, &forecasts, &header(), &cfg).unwrap();
+    write_submission(
+        &path,
+        scenes,
+        &forecasts,
+        &header(&ConstantVelocity::default()),
+        &cfg,
+    )
+    .unwrap();
     let rows = metrics::submission::av2_parquet::read_av2_submission(&path).unwrap();
     assert_eq!(rows.len(), scenes.len());
     assert!(rows.iter().all(|r| r.predicted_trajectory_x.len() == 60));
@@ -263,7 +274,7 @@ fn model_b_forecasts_every_target_and_its_submission_validates() {
     assert_eq!(p.fallbacks(), 0);
     let dir = testdata::temp_dir("predict-b");
     let path = dir.join("b.binproto");
-    write_submission(&path, &scenes, &f, &header(), &cfg).unwrap();
+    write_submission(&path, &scenes, &f, &header(&p), &cfg).unwrap();
     let loaded = read_submission(&path).unwrap();
     let requirements: Vec<ScenarioRequirements> = scenes
         .iter()

@@ -224,11 +224,12 @@ pub struct TrainConfig {
 }
 
 /// Names accepted by [`TrainConfig::preset`].
-pub const PRESETS: [&str; 9] = [
+pub const PRESETS: [&str; 10] = [
     "paper-a",
     "tra-dec-b",
     "paper-baseline",
     "demo-small",
+    "demo-small-b",
     "pretrain-mean-ag",
     "pretrain-learned-ag",
     "pretrain-env-traj",
@@ -481,12 +482,44 @@ impl TrainConfig {
         }
     }
 
+    /// A small variant-B (tra-dec) model for `redmotion demo --variant b`: the demo's
+    /// optimiser, schedule and limits, a width-64 tra-dec with one block per stage, 2 Hz
+    /// prediction points (16 predicted steps, upsampled to 80), 8 targets per scene.
+    pub fn demo_small_b() -> Self {
+        let mut c = Self::demo_small();
+        c.preset = "demo-small-b".into();
+        c.model = ModelConfig::B(ModelBConfig {
+            hidden: 64,
+            tf_heads: 4,
+            traj_blocks: 1,
+            local_blocks: 1,
+            local_heads: 4,
+            local_window: 16,
+            geglu_inner: 170,
+            red_tokens: 16,
+            red_layers: 1,
+            cross_depth: 1,
+            cross_heads: 4,
+            latents: 32,
+            latent_self_layers: 1,
+            anchor_layers: 2,
+            proposals: 6,
+            horizon: 80,
+            subsampling: 5,
+            ..ModelBConfig::tra_dec_b()
+        });
+        // Scenes per batch (8 targets each).
+        c.data.batch_size = 4;
+        c
+    }
+
     /// A named preset (see [`PRESETS`]).
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper-a" => Ok(Self::paper_a()),
             "tra-dec-b" => Ok(Self::tra_dec_b()),
             "demo-small" => Ok(Self::demo_small()),
+            "demo-small-b" => Ok(Self::demo_small_b()),
             "finetune-a" => Ok(Self::finetune_a()),
             "paper-baseline" => Ok(Self::paper_baseline()),
             other if other.starts_with("pretrain-") => {

@@ -1,8 +1,8 @@
 //! `redmotion demo`: the first thing a new user runs. Generates a synthetic world (train,
-//! validation and held-out splits), trains a small RedMotion (variant A) on the CPU for a
-//! bounded time, evaluates it and the constant-velocity baseline on the held-out split with
-//! the official WOMD metrics, renders held-out scenes with its predictions, and writes
-//! `report.json`.
+//! validation and held-out splits), trains a small RedMotion (variant A, or with `--variant b`
+//! the tra-dec variant B) on the CPU for a bounded time, evaluates it and the
+//! constant-velocity baseline on the held-out split with the official WOMD metrics, renders
+//! held-out scenes with its predictions, and writes `report.json`.
 //!
 //! The validation split picks the best checkpoint; the held-out split is only used for the
 //! final numbers, so they are not tuned on.
@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use predict::evaluate::Evaluation;
-use predict::{ConstantVelocity, ModelAPredictor, Predictor};
+use predict::{ConstantVelocity, Predictor};
 use scene::Scenario;
 use serde_json::json;
 
@@ -39,12 +39,35 @@ pub struct Args {
     /// World seed (the splits use disjoint scene indices of one world).
     #[arg(long, default_value_t = 2024)]
     pub seed: u64,
-    /// Training configuration: a preset name or a TOML file.
-    #[arg(long, default_value = "demo-small")]
-    pub config: String,
+    /// Which RedMotion: `a` (mlp-dec, preset demo-small) or `b` (tra-dec, preset
+    /// demo-small-b).
+    #[arg(long, value_enum, default_value_t = DemoVariant::A)]
+    pub variant: DemoVariant,
+    /// Training configuration: a preset name or a TOML file (default: the variant's demo
+    /// preset).
+    #[arg(long)]
+    pub config: Option<String>,
     /// Overrides of the training configuration, `key=value` (repeatable).
     #[arg(long = "set")]
     pub sets: Vec<String>,
+}
+
+/// The network the demo trains.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DemoVariant {
+    /// Variant A (mlp-dec).
+    A,
+    /// Variant B (tra-dec).
+    B,
+}
+
+impl DemoVariant {
+    fn preset(self) -> &'static str {
+        match self {
+            DemoVariant::A => "demo-small",
+            DemoVariant::B => "demo-small-b",
+        }
+    }
 }
 
 /// One split of the synthetic world written as WOMD Scenario shards.
@@ -139,9 +162,23 @@ pub fn run(args: Args) -> Result<()> {
     let synth_s = started.elapsed().as_secs_f64();
 
     // 2. Training, bounded in time.
+    let config_name = args
+        .config
+        .clone()
+        .unwrap_or_else(|| args.variant.preset().to_string());
     let mut config =
-        train::TrainConfig::from_name_or_file(&args.config)?.with_overrides(&args.sets)?;
+        train::TrainConfig::from_name_or_file(&config_name)?.with_overrides(&args.sets)?;
     config.limits.max_minutes = Some(args.minutes);
+    let expected = match args.variant {
+        DemoVariant::A => "a",
+        DemoVariant::B => "b",
+    };
+    if config.variant() != expected {
+        anyhow::bail!(
+            "--variant {expected} but the configuration {config_name} trains variant {}",
+            config.variant()
+        );
+    }
     let run_dir = out.join("run");
     // Training reads the shards just written (the same path a user's data takes).
     let shard = |split: &Split| vec![split.dir.join(format!("{}.tfrecord", split.name))];
@@ -168,13 +205,15 @@ pub fn run(args: Args) -> Result<()> {
         "[3/5] evaluating on {} held-out scenes (WOMD metrics)",
         heldout.len()
     );
-    let loaded = train::load_run_model(&run_dir)?;
-    let train::LoadedModel::A { model, .. } = loaded else {
-        anyhow::bail!("the demo trains variant A; the configuration gave variant B");
-    };
-    let tokens = train::data::a_options(&config.data).tokens;
-    let predictor = ModelAPredictor::new(model, tokens, 64, model::cpu());
-    let (model_eval, forecasts) = evaluate_on(&predictor, &heldout)?;
+    // The run's best checkpoint, through the same loader as `eval` and `predict`.
+    let predictor = crate::predictors::load_predictor(
+        &run_dir,
+        None,
+        64,
+        model::device::DeviceSpec::Cpu,
+        model::precision::Precision::F32,
+    )?;
+    let (model_eval, forecasts) = evaluate_on(predictor.as_ref(), &heldout)?;
     let (cv_eval, _) = evaluate_on(&ConstantVelocity::default(), &heldout)?;
     let ratio = model_eval.min_ade() / cv_eval.min_ade();
 
@@ -215,6 +254,7 @@ pub fn run(args: Args) -> Result<()> {
         },
         "training": {
             "run_dir": summary.run_dir,
+            "variant": config.variant(),
             "preset": config.preset,
             "parameters": summary.num_params,
             "steps": summary.steps,
@@ -251,8 +291,9 @@ pub fn run(args: Args) -> Result<()> {
         heldout.len()
     ));
     text.push_str("                         minADE   minFDE   miss rate\n");
+    let model_name = format!("RedMotion ({})", config.preset);
     for (name, e) in [
-        ("RedMotion (demo-small)", &model_eval),
+        (model_name.as_str(), &model_eval),
         ("constant velocity", &cv_eval),
     ] {
         text.push_str(&format!(

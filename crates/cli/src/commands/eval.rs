@@ -48,9 +48,16 @@ pub fn run(args: Args) -> Result<()> {
         args.network.checkpoint.display(),
         model_result.to_table()
     );
+    if predictor.fallbacks() > 0 {
+        text.push_str(&format!(
+            "{} objects forecast by the constant-velocity fallback (the network cannot take them)\n",
+            predictor.fallbacks()
+        ));
+    }
     let mut json = serde_json::json!({
         "checkpoint": args.network.checkpoint,
         "scenes": model_eval.scenes(),
+        "model_fallbacks": predictor.fallbacks(),
         "model": model_result.to_json(),
     });
     if args.baseline {

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug)]
 pub enum Variant {
@@ -36,6 +36,12 @@ pub struct Args {
     /// Float type of the network: f32 (the reference's), bf16 or f16.
     #[arg(long, default_value = "f32")]
     pub precision: model::precision::Precision,
+    /// Also run one training step (train mode, dropout 0, f32, autodiff) on the inputs, which
+    /// must hold the ground truth, and write the loss (A: `loss.nll_mean`, B:
+    /// `loss.hptr_nll.*`), `gradnorm.<key>` and `grad.<key>` of every parameter (reference
+    /// keys) to this safetensors file: the names of the fixtures' a-grads / b-grads.
+    #[arg(long)]
+    pub grads: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
@@ -43,6 +49,9 @@ pub fn run(args: Args) -> Result<()> {
         Variant::A => model::infer::Variant::A,
         Variant::B => model::infer::Variant::B,
     };
+    if args.grads.is_some() && args.precision != model::precision::Precision::F32 {
+        anyhow::bail!("--grads runs the training step in f32 (the reference's); drop --precision");
+    }
     let summary = model::infer::run(
         variant,
         &args.weights,
@@ -62,6 +71,24 @@ pub fn run(args: Args) -> Result<()> {
         text.push_str(&format!(
             "warning: non-finite outputs in rows {:?}\n",
             summary.non_finite_rows
+        ));
+    }
+    if let Some(path) = &args.grads {
+        let g = model::infer::run_grads(
+            variant,
+            &args.weights,
+            &args.inputs,
+            path,
+            args.legacy_red_mask,
+            crate::predictors::device_or_env(args.device)?,
+        )
+        .with_context(|| format!("the training step for {}", path.display()))?;
+        text.push_str(&format!(
+            "{}: loss {}, gradients of {} parameters (total norm {:.6e})\n",
+            path.display(),
+            g.loss,
+            g.parameters,
+            g.total_norm
         ));
     }
     crate::output::print(&text)?;

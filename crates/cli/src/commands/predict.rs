@@ -80,6 +80,10 @@ pub fn run(args: Args) -> Result<()> {
             predictor.name(),
             args.network.checkpoint.display()
         ),
+        // Required by the official proto: an integer with a multiplier suffix ("6379K").
+        num_model_parameters: metrics::validate::format_parameter_count(
+            predictor.num_parameters().unwrap_or(0),
+        ),
         ..Default::default()
     };
     write_submission(&args.out, &av2_scenes, &forecasts, &header, &config)
@@ -94,6 +98,12 @@ pub fn run(args: Args) -> Result<()> {
         forecasts.iter().map(|f| f.agents.len()).sum::<usize>(),
         args.out.display()
     );
+    if predictor.fallbacks() > 0 {
+        text.push_str(&format!(
+            "{} objects forecast by the constant-velocity fallback (the network cannot take them)\n",
+            predictor.fallbacks()
+        ));
+    }
     if !is_av2 {
         let loaded = metrics::submission::womd_file::read_submission(&args.out)?;
         let report = metrics::validate::validate(

@@ -499,16 +499,15 @@ impl BInputs {
 
     /// Maps a target-frame point of target `t` (model output) back to the world frame: scene
     /// frame p_s = R p + ref_pos, then world p_w = R(scenario_yaw) p_s + scenario_center
-    /// (float64, README 3.5).
+    /// (float64 products and sums, README 3.5). As the reference's submission writer (hptr
+    /// `SubWOMD`), the cos / sin of the scene yaw are float32 values widened to float64.
     pub fn to_world(&self, t: usize, p: [f64; 2]) -> [f64; 2] {
         let r = &self.ref_rot[t * 4..t * 4 + 4];
         let (r00, r01, r10, r11) = (r[0] as f64, r[1] as f64, r[2] as f64, r[3] as f64);
         let sx = p[0] * r00 + p[1] * r01 + self.ref_pos[t * 2] as f64;
         let sy = p[0] * r10 + p[1] * r11 + self.ref_pos[t * 2 + 1] as f64;
-        let (c, s) = (
-            (self.scenario_yaw as f64).cos(),
-            (self.scenario_yaw as f64).sin(),
-        );
+        let (c, s) = cos_sin(self.scenario_yaw);
+        let (c, s) = (c as f64, s as f64);
         [
             sx * c - sy * s + self.scenario_center[0] as f64,
             sx * s + sy * c + self.scenario_center[1] as f64,
