@@ -2,7 +2,6 @@
 //! of the reference chain (future-motion + hptr MPA + SubWOMD, `../shared/fixtures/e2e-b/`),
 //! and `redmotion eval` takes the same weights.
 
-use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
@@ -38,7 +37,7 @@ fn singles(s: &ChallengeScenarioPredictions) -> &[SingleObjectPrediction] {
     }
 }
 
-/// Asserts the README's tolerances (section 6): same scenarios in order, same objects, 6
+/// Asserts the README's tolerances (section 6): same scenarios and objects in order, 6
 /// trajectories of 16 points, world x/y within 2e-3 m and confidences within 1e-5, modes
 /// matched as a set (ours are sorted by confidence, the reference's are in model order).
 fn assert_matches_reference(
@@ -60,10 +59,9 @@ fn assert_matches_reference(
         .zip(&reference.scenario_predictions)
     {
         let sid = r.scenario_id.as_deref().unwrap_or_default();
-        let objects =
-            |s| -> BTreeSet<i32> { singles(s).iter().map(|p| p.object_id.unwrap()).collect() };
+        // The same objects in the reference's order (ascending packed slot, the SDC first).
+        let objects = |s| -> Vec<i32> { singles(s).iter().map(|p| p.object_id.unwrap()).collect() };
         assert_eq!(objects(o), objects(r), "objects of {sid}");
-        assert_eq!(singles(o).len(), singles(r).len(), "object count of {sid}");
         for rp in singles(r) {
             let oid = rp.object_id.unwrap();
             let op = singles(o)

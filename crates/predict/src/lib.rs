@@ -33,7 +33,9 @@ pub trait Predictor {
     fn name(&self) -> &str;
 
     /// Forecasts for `targets[i]` of `scenes[i]`, one [`SceneForecast`] per scene in order,
-    /// each holding one [`AgentForecast`] per target in order.
+    /// each holding one [`AgentForecast`] per target (in the order of `targets` unless the
+    /// predictor documents another, e.g. variant B's submission order; consumers match
+    /// forecasts by [`AgentForecast::target`]).
     fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>>;
 
     /// Targets so far that the predictor could not take and forecast with the

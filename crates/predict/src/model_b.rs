@@ -22,6 +22,10 @@ use crate::targets::Target;
 /// Variant-B predictor. The reference picks 8 targets per scene (tracks to predict first); a
 /// requested target that is not among them, or that the network marks invalid, is forecast by
 /// the constant-velocity baseline and counted in [`Predictor::fallbacks`].
+///
+/// Each scene's forecasts come in the order the reference's submission writer uses (ascending
+/// packed agent slot, the SDC first), not in the order of the requested targets; the
+/// fallback ones follow in request order. Modes are sorted by confidence.
 pub struct ModelBPredictor {
     model: RedMotionB,
     scenes_per_batch: usize,
@@ -223,6 +227,15 @@ impl Predictor for ModelBPredictor {
                         }
                     })
                     .collect::<Result<Vec<_>>>()?;
+                // The reference's submission order: network targets by ascending packed
+                // slot (`ref_idx`), then the fallback ones in request order.
+                let mut agents = agents;
+                agents.sort_by_key(|a| {
+                    item.target_object_id
+                        .iter()
+                        .position(|&id| id == a.target.object_id as i64)
+                        .map_or(i64::MAX, |i| item.ref_idx[i])
+                });
                 Ok(SceneForecast {
                     scenario_id: s.id.clone(),
                     agents,
