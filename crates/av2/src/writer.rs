@@ -10,7 +10,8 @@
 //! - categories: `tracks_to_predict[0]` is the focal track, the other tracks to predict are
 //!   scored; the rest are unscored when valid at every observed step, else fragments;
 //! - scenario attributes: city `""`, map id 0, slice id `""`, start/end timestamps
-//!   `timestamps_seconds[0]`/`[last]` in nanoseconds;
+//!   `timestamps_seconds[0]`/`[last]` in nanoseconds (synthetic scenes get real-looking ones
+//!   from `synth::av2_facts` before they are written);
 //! - map: see [`crate::map`].
 //!
 //! Rows are written for valid states only (AV2 has no invalid rows), track by track in scene

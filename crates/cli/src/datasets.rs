@@ -116,9 +116,11 @@ pub fn for_each_scenario(
                 match ex.and_then(|e| e.to_scenario()) {
                     Ok(s) => f(s)?,
                     Err(
+                        // Broken framing ends the file; a data CRC error is one bad record.
                         e @ (scene::SceneError::Truncated { .. }
                         | scene::SceneError::LengthCrc { .. }
-                        | scene::SceneError::DataCrc { .. }),
+                        | scene::SceneError::RecordTooLarge { .. }
+                        | scene::SceneError::Io { .. }),
                     ) => return Err(e.into()),
                     Err(e) if skip_corrupt => {
                         tracing::warn!("skipping corrupt record: {e}");

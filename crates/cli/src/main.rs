@@ -16,6 +16,27 @@ use clap::{Parser, Subcommand};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// `mi_option_purge_delay` (entry 15 of `mi_option_e` in mimalloc v3's `mimalloc.h`, which
+/// libmimalloc-sys has no constant for).
+const MI_OPTION_PURGE_DELAY: libmimalloc_sys::mi_option_t = 15;
+
+/// Keeps freed pages committed instead of returning them to the OS after mimalloc's purge
+/// delay. A training step frees and re-allocates the same large activation buffers every
+/// step; with purging, the kernel zeroes each re-faulted page again (`clear_page_erms` was a
+/// quarter of a variant-B demo step in a profile) and `demo --variant b` trained 27 % slower.
+/// The cost: the process keeps its peak memory until it exits. A user's
+/// `MIMALLOC_PURGE_DELAY` wins.
+fn keep_freed_pages() {
+    if std::env::var_os("MIMALLOC_PURGE_DELAY").is_none() {
+        // SAFETY: sets one of mimalloc's runtime options (a plain integer store, valid at any
+        // time); the allocator reads it on its next purge.
+        #[allow(unsafe_code)]
+        unsafe {
+            libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, -1)
+        }
+    }
+}
+
 /// RedMotion motion prediction: exact WOMD/AV2 readers, features, networks and metrics.
 #[derive(Parser, Debug)]
 #[command(name = "redmotion", version, about, long_about = None, propagate_version = true)]
@@ -72,6 +93,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    keep_freed_pages();
     let cli = Cli::parse();
     let filter = std::env::var("RUST_LOG").unwrap_or_else(|_| cli.log.clone());
     tracing_subscriber::fmt()
@@ -81,10 +103,27 @@ fn main() -> std::process::ExitCode {
     match run(cli.command) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_text(&e));
             std::process::ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes in one line, each text once: the library errors name their cause
+/// in their own message (so that `to_string()` is complete), which `{:#}` would repeat.
+fn error_text(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let part = cause.to_string();
+        if text.contains(&part) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(&part);
+    }
+    text
 }
 
 fn run(command: Command) -> Result<()> {
@@ -103,5 +142,26 @@ fn run(command: Command) -> Result<()> {
         Command::Pretrain(args) => commands::pretrain::run(args),
         Command::Experiment(args) => commands::experiment::run(args),
         Command::Render(args) => commands::render::run(args),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_text;
+
+    #[test]
+    fn a_cause_already_in_the_message_is_not_repeated() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let scene = scene::SceneError::Io {
+            path: "a.tfrecord".into(),
+            source: io,
+        };
+        let e = anyhow::Error::new(scene).context("reading the ground truth");
+        assert_eq!(
+            error_text(&e),
+            "reading the ground truth: a.tfrecord: No such file"
+        );
+        let plain = anyhow::anyhow!("inner").context("outer");
+        assert_eq!(error_text(&plain), "outer: inner");
     }
 }

@@ -97,6 +97,117 @@ fn corrupt_input_fails_with_location_and_skip_corrupt_recovers() {
 }
 
 #[test]
+fn skip_corrupt_skips_a_record_whose_data_crc_is_wrong() {
+    // Two synthetic scenarios, the second with a flipped payload byte: its frame (length and
+    // length CRC) is intact, only its data CRC fails, so it is one bad record, not a broken file.
+    let dir = testdata::temp_dir("cli-data-crc");
+    let world = synth::SynthConfig::default();
+    let mut bytes = Vec::new();
+    for i in 0..2 {
+        let path = dir.join(format!("s{i}.tfrecord"));
+        let s = synth::generate_scenario(&world, 5, i).unwrap();
+        scene::womd::write_scenarios(&path, &[s]).unwrap();
+        bytes.push(std::fs::read(&path).unwrap());
+    }
+    let first = bytes[0].len();
+    let mut both = bytes.concat();
+    both[first + 12 + 40] ^= 0xff;
+    let path = dir.join("one-bad-crc.tfrecord");
+    std::fs::write(&path, &both).unwrap();
+
+    let err = stderr_of_failure(&["inspect", path.to_str().unwrap()]);
+    assert!(err.contains("record 1") && err.contains("CRC"), "{err}");
+    let out = stdout_of(&[
+        "inspect",
+        "--json",
+        "--skip-corrupt",
+        path.to_str().unwrap(),
+    ]);
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["skipped_corrupt"], 1, "{v}");
+    assert_eq!(v["total"]["scenarios"], 1, "{v}");
+}
+
+#[test]
+fn evaluate_refuses_a_nan_coordinate_unless_allow_invalid() {
+    use predict::Predictor;
+    let dir = testdata::temp_dir("cli-eval-nan");
+    let world = synth::SynthConfig::default();
+    let scenes: Vec<_> = (0..2)
+        .map(|i| synth::generate_scenario(&world, 11, i).unwrap())
+        .collect();
+    let gt = dir.join("gt.tfrecord");
+    scene::womd::write_scenarios(&gt, &scenes).unwrap();
+    // A constant-velocity submission with every required header field, then one NaN.
+    let targets: Vec<_> = scenes
+        .iter()
+        .map(|s| predict::targets::targets_checked(s).unwrap())
+        .collect();
+    let config = metrics::MotionMetricsConfig::challenge();
+    let forecasts = predict::ConstantVelocity::default()
+        .predict(&scenes, &targets)
+        .unwrap();
+    let preds: Vec<_> = forecasts
+        .iter()
+        .map(|f| f.to_womd(&config).unwrap())
+        .collect();
+    let header = metrics::submission::womd_file::SubmissionHeader {
+        account_name: "me@example.org".into(),
+        unique_method_name: "cv".into(),
+        authors: vec!["A. Author".into()],
+        affiliation: "Nowhere".into(),
+        description: "constant velocity".into(),
+        method_link: "https://example.invalid".into(),
+        num_model_parameters: "0".into(),
+        ..Default::default()
+    };
+    let good = metrics::submission::womd_file::build_submission(&header, &preds);
+    let good_path = dir.join("good.binproto");
+    metrics::submission::womd_file::write_binproto(&good_path, &good).unwrap();
+    let mut bad = good.clone();
+    let first = &mut bad.scenario_predictions[0];
+    let Some(metrics::submission::proto::PredictionSetKind::SinglePredictions(singles)) =
+        first.prediction_set.as_mut()
+    else {
+        panic!("a motion submission holds single predictions");
+    };
+    let traj = singles.predictions[0].trajectories[0]
+        .trajectory
+        .as_mut()
+        .unwrap();
+    traj.center_x[3] = f32::NAN;
+    let bad_path = dir.join("nan.binproto");
+    metrics::submission::womd_file::write_binproto(&bad_path, &bad).unwrap();
+
+    let args = |sub: &std::path::Path| {
+        vec![
+            "evaluate".to_string(),
+            "--scenarios".into(),
+            gt.display().to_string(),
+            "--submission".into(),
+            sub.display().to_string(),
+        ]
+    };
+    let ok: Vec<String> = args(&good_path);
+    redmotion().args(&ok).assert().success();
+    let err = stderr_of_failure(
+        &args(&bad_path)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(
+        err.contains("point 3: center_x is not finite") && err.contains("--allow-invalid"),
+        "{err}"
+    );
+    let mut allow = args(&bad_path);
+    allow.push("--allow-invalid".into());
+    let out = redmotion().args(&allow).assert().success();
+    let stderr = String::from_utf8_lossy(&out.get_output().stderr).into_owned();
+    assert!(stderr.contains("scored anyway"), "{stderr}");
+}
+
+#[test]
 fn missing_input_is_an_error() {
     let out = redmotion()
         .args(["inspect", "/nonexistent/shards-*"])

@@ -177,4 +177,76 @@ fn demo_then_eval_then_predict() {
         .arg(out.join("x.binproto"))
         .assert()
         .failure();
+
+    // AV2: `synth --format av2` (20 scenes) + `predict` + `evaluate --format av2` on our own
+    // data. Every focal track is observed at all 110 steps, as AV2 guarantees (the metrics
+    // need its whole future), and the scenes carry a city, a map id and UUID-form ids.
+    let av2 = out.join("av2");
+    redmotion()
+        .args([
+            "synth",
+            "--format",
+            "av2",
+            "--scenarios",
+            "20",
+            "--seed",
+            "3",
+            "--out",
+        ])
+        .arg(&av2)
+        .assert()
+        .success();
+    let mut n = 0;
+    for dir in std::fs::read_dir(&av2).unwrap() {
+        let dir = dir.unwrap().path();
+        if !dir.is_dir() {
+            continue;
+        }
+        let s = av2::read_scenario_dir(&dir).unwrap();
+        let info = s.av2.as_ref().expect("AV2 facts");
+        assert!(
+            synth::av2_facts::AV2_CITIES.contains(&info.city.as_str()),
+            "{}",
+            info.city
+        );
+        assert!(info.map_id > 0);
+        let parts: Vec<usize> = s.id.split('-').map(str::len).collect();
+        assert_eq!(parts, [8, 4, 4, 4, 12], "UUID form: {}", s.id);
+        let focal = s
+            .tracks
+            .iter()
+            .find(|t| {
+                t.av2
+                    .as_ref()
+                    .is_some_and(|a| a.track_id == info.focal_track_id)
+            })
+            .expect("the focal track");
+        assert_eq!(focal.states.len(), 110);
+        assert!(
+            focal.states.iter().all(|st| st.valid),
+            "{}: focal gaps",
+            s.id
+        );
+        n += 1;
+    }
+    assert_eq!(n, 20);
+    let parquet = out.join("av2-sub.parquet");
+    redmotion()
+        .args(["predict", "--checkpoint"])
+        .arg(out.join("run"))
+        .arg("--data")
+        .arg(&av2)
+        .arg("--out")
+        .arg(&parquet)
+        .assert()
+        .success();
+    let ev = redmotion()
+        .args(["evaluate", "--format", "av2", "--scenarios"])
+        .arg(&av2)
+        .arg("--submission")
+        .arg(&parquet)
+        .assert()
+        .success();
+    let table = String::from_utf8(ev.get_output().stdout.clone()).unwrap();
+    assert!(table.contains("20 scenarios"), "{table}");
 }

@@ -92,6 +92,20 @@ pub enum ProblemKind {
 
 impl ProblemKind {
     /// The severity of this kind of problem.
+    /// Whether the problem is about the submission's header (who submitted, the method
+    /// description, the shards' headers): the server rejects it, but it does not change any
+    /// score, so local evaluation only warns about it.
+    pub fn is_header(&self) -> bool {
+        use ProblemKind::*;
+        matches!(
+            self,
+            HeaderFieldMissing { .. }
+                | HeaderFieldRecommended { .. }
+                | MalformedParameterCount { .. }
+                | ShardHeaderDiffers { .. }
+        )
+    }
+
     pub fn severity(&self) -> Severity {
         use ProblemKind::*;
         match self {
@@ -260,6 +274,12 @@ impl ValidationReport {
 
     pub fn error_count(&self) -> usize {
         self.errors().count()
+    }
+
+    /// Errors about the predictions themselves (not the header): what makes a score
+    /// meaningless or that the server would refuse to score, e.g. a NaN coordinate.
+    pub fn prediction_errors(&self) -> impl Iterator<Item = &Problem> {
+        self.errors().filter(|p| !p.kind.is_header())
     }
 
     /// True when there is no error (warnings allowed).

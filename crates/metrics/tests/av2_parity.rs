@@ -98,6 +98,8 @@ macro_rules! parity {
                 run_case(stringify!($name));
             }
         )*
+        /// The cases that have a test above.
+        const COVERED: &[&str] = &[$(stringify!($name)),*];
     };
 }
 
@@ -113,3 +115,32 @@ parity!(
     av2_synth_all_lateral,
     av2_synth_all_mixture,
 );
+
+/// Every case of the fixture folder (a `<case>.json` with its `<case>.parquet`) has a test
+/// above, and every test has its case files: a case added to the fixtures cannot go untested.
+#[test]
+fn every_fixture_case_is_covered() {
+    let Some(readme) = testdata::shared_file("fixtures/av2-metrics/README.md") else {
+        return;
+    };
+    let dir = readme.parent().unwrap();
+    let mut cases: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            let stem = name.strip_suffix(".json")?;
+            (stem != "synthetic_scenarios").then(|| stem.to_string())
+        })
+        .collect();
+    cases.sort();
+    for c in &cases {
+        assert!(
+            COVERED.contains(&c.as_str()),
+            "fixture case {c} has no parity test"
+        );
+        assert!(dir.join(format!("{c}.parquet")).exists(), "{c}: no parquet");
+    }
+    let mut covered = COVERED.to_vec();
+    covered.sort();
+    assert_eq!(cases, covered, "tests without a fixture case");
+}

@@ -44,6 +44,16 @@ fn binproto_and_tar_gz_round_trip_with_header() {
     let loaded = read_submission(&tgz).unwrap();
     assert_eq!(loaded.shard_names.len(), 3);
     assert!(loaded.shard_names[0].ends_with("-00000-of-00003"));
+    // Every member is a regular file with typeflag '0' (byte 156 of its header), as GNU tar
+    // and Python's tarfile write it, not the old-style NUL.
+    let gz = flate2::read::GzDecoder::new(std::fs::File::open(&tgz).unwrap());
+    let mut archive = tar::Archive::new(gz);
+    let flags: Vec<u8> = archive
+        .entries()
+        .unwrap()
+        .map(|e| e.unwrap().header().as_bytes()[156])
+        .collect();
+    assert_eq!(flags, vec![b'0'; 3]);
     assert!(loaded.shards_with_other_header.is_empty());
     assert_eq!(SubmissionHeader::from_submission(&loaded.submission), h);
     assert_eq!(

@@ -19,7 +19,6 @@ pub mod loss;
 pub mod masks;
 pub mod model_a;
 pub mod model_b;
-pub mod mpa;
 mod nn;
 mod parallel;
 pub mod precision;
@@ -42,7 +41,27 @@ pub fn cpu() -> Device {
     Device::flex()
 }
 
-/// Host copy of a float tensor's values.
+/// Host copy of a float tensor's values as f32 (any float dtype is converted); an error names
+/// the dtype when the values cannot be read as floats (e.g. a quantized tensor).
+pub fn try_to_vec<const D: usize>(t: burn::tensor::Tensor<D>) -> Result<Vec<f32>> {
+    let data = t.into_data();
+    let dtype = data.dtype();
+    let shape = data.shape().to_vec();
+    data.try_into_vec_as::<f32>()
+        .map_err(|e| ModelError::Input {
+            name: "tensor".into(),
+            message: format!(
+                "expected float values readable as f32, got a {dtype:?} tensor of shape \
+                 {shape:?} ({e:?})"
+            ),
+        })
+}
+
+/// Host copy of a float tensor's values as f32, for tensors this crate made itself.
+///
+/// # Panics
+/// When the values cannot be read as f32 ([`try_to_vec`] says why): a float tensor always can,
+/// so this is a bug, never a silently empty result.
 pub fn to_vec<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f32> {
-    t.into_data().try_into_vec_as::<f32>().unwrap_or_default()
+    try_to_vec(t).unwrap_or_else(|e| panic!("{e}"))
 }

@@ -130,12 +130,7 @@ pub fn hptr_nll(
             message: format!("shapes disagree with pred [{a}, {k}, {t}, {f}]"),
         });
     }
-    let pv: Vec<f32> = pred
-        .clone()
-        .detach()
-        .into_data()
-        .try_into_vec_as::<f32>()
-        .unwrap_or_default();
+    let pv: Vec<f32> = crate::try_to_vec(pred.clone().detach())?;
     let mut winner = vec![0i64; a];
     let mut used = vec![false; a];
     let mut n_steps = vec![0i64; a];

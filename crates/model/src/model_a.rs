@@ -129,13 +129,7 @@ impl ProjectorHead {
     /// First linear layer weight in file layout `[hidden, d_in]`.
     pub fn first_weight(&self) -> (Vec<f32>, usize, usize) {
         let [d_in, hidden] = self.l1.w.dims();
-        let v: Vec<f32> = self
-            .l1
-            .w
-            .val()
-            .into_data()
-            .try_into_vec_as::<f32>()
-            .unwrap_or_default();
+        let v: Vec<f32> = crate::to_vec(self.l1.w.val());
         let mut t = vec![0.0f32; v.len()];
         for c in 0..d_in {
             for r in 0..hidden {

@@ -155,7 +155,7 @@ impl ParamVisitor for Exporter {
     fn param<const D: usize>(&mut self, key: &str, p: &mut Param<Tensor<D>>, layout: Layout) {
         let t = p.val();
         let dims = t.dims();
-        let values: Vec<f32> = t.into_data().try_into_vec_as::<f32>().unwrap_or_default();
+        let values: Vec<f32> = crate::to_vec(t);
         let (shape, values) = match layout {
             Layout::Transposed if D == 2 => (
                 vec![dims[1], dims[0]],
@@ -239,7 +239,7 @@ impl ParamVisitor for GradExporter<'_> {
             return;
         };
         let dims = g.dims();
-        let values: Vec<f32> = g.into_data().try_into_vec_as::<f32>().unwrap_or_default();
+        let values: Vec<f32> = crate::to_vec(g);
         let (shape, values) = match layout {
             Layout::Transposed if D == 2 => (
                 vec![dims[1], dims[0]],

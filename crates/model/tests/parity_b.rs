@@ -284,14 +284,14 @@ fn model_b_outputs_intermediates_loss_and_mpa() {
         &f32s(&want, "post.mpa.scores_before"),
     );
     let trajs: Vec<f32> = pred.chunks(5).flat_map(|c| [c[0], c[1]]).collect();
-    let rescored = model::mpa::mpa_rescore(
+    let rescored = metrics::mpa::mpa_rescore(
         &f32s(&want, "post.mpa.scores_before"),
         &trajs,
         &bools(&inputs, "ref_type"),
         &out.valid,
         6,
         80,
-        model::mpa::MPA_THRESHOLDS,
+        metrics::mpa::MPA_THRESHOLDS,
     )
     .unwrap();
     assert_close(
@@ -317,24 +317,15 @@ fn model_b_loads_from_safetensors_too() {
 }
 
 #[test]
-fn mpa_toy_case() {
-    let p = testdata::require_shared!("fixtures/model/b-outputs.safetensors");
-    let want = read(&p);
-    let got = model::mpa::mpa_rescore(
-        &f32s(&want, "toy.mpa.scores"),
-        &f32s(&want, "toy.mpa.trajs"),
-        &bools(&want, "toy.mpa.type"),
-        &bools(&want, "toy.mpa.valid"),
-        6,
-        80,
-        model::mpa::MPA_THRESHOLDS,
-    )
-    .unwrap();
-    assert_close(
-        "B.toy.mpa.scores_rescored",
-        &got,
-        &f32s(&want, "toy.mpa.scores_rescored"),
-        1e-6,
-        1e-5,
+fn tolerances_scale_only_on_a_gpu() {
+    assert_eq!(common::tol_scale_for(false, ""), 1.0);
+    assert_eq!(common::tol_scale_for(false, "1"), 1.0);
+    assert_eq!(common::tol_scale_for(true, "4"), 4.0);
+    assert_eq!(common::tol_scale_for(true, ""), 1.0);
+    let cpu = std::panic::catch_unwind(|| common::tol_scale_for(false, "4"));
+    assert!(
+        cpu.is_err(),
+        "a CPU run must not loosen the fixture tolerances"
     );
+    assert!(std::panic::catch_unwind(|| common::tol_scale_for(true, "0.5")).is_err());
 }

@@ -174,8 +174,8 @@ impl ModelAPredictor {
     fn forward(&self, samples: &[&ASample]) -> Result<Vec<Vec<Mode>>> {
         let (logits, traj) = self.model.forward(&self.inputs(samples), &self.device)?;
         let [b, k, p, _] = traj.dims();
-        let conf = model::to_vec(softmax(logits, 1));
-        let traj = model::to_vec(traj);
+        let conf = model::try_to_vec(softmax(logits, 1))?;
+        let traj = model::try_to_vec(traj)?;
         let (r, horizon) = (self.model.subsampling(), self.model.horizon());
         (0..b)
             .map(|row| {

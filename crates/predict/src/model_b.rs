@@ -9,7 +9,7 @@ use features::b::pack::{PackOptions, pack_scenario};
 use features::b::preprocess::{
     BInputs, N_MAP, N_OTHER, N_TARGET, N_TL, PreprocessOptions, preprocess,
 };
-use model::mpa::{MPA_THRESHOLDS, mpa_rescore};
+use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
 use model::{Device, ModelBInputs, RedMotionB};
 use scene::Scenario;
 
@@ -104,8 +104,8 @@ impl ModelBPredictor {
         let batch = Self::inputs(items).to_batch(c, &self.device)?;
         let out = self.model.forward(&batch);
         let [_, s, nt, k, h, _] = out.pred.dims();
-        let conf = model::to_vec(softmax(out.conf_logits, 3));
-        let pred = model::to_vec(out.pred);
+        let conf = model::try_to_vec(softmax(out.conf_logits, 3))?;
+        let pred = model::try_to_vec(out.pred)?;
         let a = s * nt;
         // Means (mu_x, mu_y) in the target frame: [A, K, H, 2].
         let mut mu = Vec::with_capacity(a * k * h * 2);

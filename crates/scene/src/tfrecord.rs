@@ -157,31 +157,35 @@ impl<R: Read> RecordReader<R> {
         }
         let stored = u32::from_le_bytes(footer);
         let computed = masked_crc32c(&data);
+        let index = self.index;
+        // The length CRC held, so the next record starts right after this one whether or not
+        // its data is intact: the reader moves on either way.
+        self.offset += 16 + length;
+        self.index += 1;
         if stored != computed {
             return Err(SceneError::DataCrc {
                 path: self.path.clone(),
-                record: self.index,
+                record: index,
                 offset: start,
                 stored,
                 computed,
             });
         }
-        let record = Record {
-            index: self.index,
+        Ok(Some(Record {
+            index,
             offset: start,
             data,
-        };
-        self.offset += 16 + length;
-        self.index += 1;
-        Ok(Some(record))
+        }))
     }
 }
 
 impl<R: Read> Iterator for RecordReader<R> {
     type Item = Result<Record>;
 
-    /// After the first framing error the stream ends: the framing is lost and every later
-    /// "record" would be garbage.
+    /// A record whose data CRC is wrong is an error for that record only: its frame is intact
+    /// (the length CRC held), so the stream goes on with the next record and a caller may skip
+    /// it. After any other error (a bad length CRC, truncation, an I/O error) the stream
+    /// ends: the framing is lost and every later "record" would be garbage.
     fn next(&mut self) -> Option<Self::Item> {
         if self.done {
             return None;
@@ -192,6 +196,7 @@ impl<R: Read> Iterator for RecordReader<R> {
                 self.done = true;
                 None
             }
+            Err(e @ SceneError::DataCrc { .. }) => Some(Err(e)),
             Err(e) => {
                 self.done = true;
                 Some(Err(e))
@@ -330,7 +335,30 @@ mod tests {
             }
             other => panic!("expected DataCrc, got {other:?}"),
         }
-        assert_eq!(r.len(), 2, "the stream ends after a framing error");
+        assert_eq!(r.len(), 2);
+    }
+
+    #[test]
+    fn a_bad_data_crc_costs_one_record_and_the_stream_goes_on() {
+        let mut bytes = encode_records([&b"abc"[..], b"defg", b"hi"]);
+        bytes[16 + 3 + 12] ^= 0xFF; // first data byte of record 1
+        let r = read_all(&bytes);
+        assert_eq!(r.len(), 3);
+        assert!(matches!(r[1], Err(SceneError::DataCrc { record: 1, .. })));
+        let last = r[2].as_ref().expect("record 2 is intact");
+        assert_eq!(
+            (last.index, last.offset, &last.data[..]),
+            (2, 16 + 3 + 16 + 4, &b"hi"[..])
+        );
+    }
+
+    #[test]
+    fn the_stream_ends_after_a_framing_error() {
+        let mut bytes = encode_records([&b"abc"[..], b"defg", b"hi"]);
+        bytes[16 + 3 + 8] ^= 1; // length CRC of record 1
+        let r = read_all(&bytes);
+        assert_eq!(r.len(), 2, "{r:?}");
+        assert!(matches!(r[1], Err(SceneError::LengthCrc { record: 1, .. })));
     }
 
     #[test]

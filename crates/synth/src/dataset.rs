@@ -156,6 +156,12 @@ pub fn write_dataset(
                 }
                 #[cfg(feature = "av2")]
                 OutputFormat::Av2 => {
+                    let scenario = &crate::av2_facts::as_av2_scenario(
+                        scenario.clone(),
+                        seed,
+                        index as u64,
+                        config.max_tracks_to_predict,
+                    )?;
                     let dir = av2::write_scenario_dir(out_dir, scenario).map_err(|source| {
                         SynthError::WriteAv2 {
                             dir: out_dir.to_path_buf(),

@@ -13,8 +13,10 @@
 //! - `sensor`: perception range, validity gaps, noise; proto-exact values.
 //! - `select`: tracks to predict (favouring non-trivial motion), difficulty, objects of interest.
 //! - [`world`]: [`generate_scenario`], deterministic per `(config, seed, index)`.
+//! - [`av2_facts`]: what an AV2 scenario adds (fully observed focal track, city, map id, UUID).
 //! - [`dataset`]: [`write_dataset`] for the `redmotion synth` command.
 
+pub mod av2_facts;
 pub mod config;
 pub mod dataset;
 pub mod error;

@@ -56,6 +56,11 @@ fn mix(seed: u64, index: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The random stream of scene `index`'s AV2 facts (stream 3; 0-2 are map, simulation, sensor).
+pub(crate) fn fact_stream(seed: u64, index: u64) -> ChaCha8Rng {
+    stream(mix(seed, index), 3)
+}
+
 fn stream(key: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(key);
     rng.set_stream(stream);

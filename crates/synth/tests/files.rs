@@ -104,10 +104,22 @@ fn av2_layout_reads_back() {
         let read = av2::read_scenario_dir(folder).unwrap();
         assert_eq!(read.num_steps(), 110);
         assert_eq!(read.current_time_index, 49);
-        let focal = generated.tracks[generated.tracks_to_predict[0].track_index]
-            .id
-            .to_string();
-        assert_eq!(read.av2.as_ref().unwrap().focal_track_id, focal);
+        // The written scene is the generated one with its AV2 facts: a focal track observed
+        // at all 110 steps (not necessarily the first WOMD-style track to predict), a UUID.
+        let facts = synth::av2_facts::as_av2_scenario(
+            generated.clone(),
+            3,
+            i as u64,
+            cfg.max_tracks_to_predict,
+        )
+        .unwrap();
+        let focal_track = &facts.tracks[facts.tracks_to_predict[0].track_index];
+        assert!(focal_track.states.iter().all(|s| s.valid));
+        let info = read.av2.as_ref().unwrap();
+        assert_eq!(info.focal_track_id, focal_track.id.to_string());
+        assert_eq!(read.id, facts.id);
+        assert_eq!(info.city, facts.av2.as_ref().unwrap().city);
+        assert_eq!(info.map_id, facts.av2.as_ref().unwrap().map_id);
         let sdc = read.sdc_track_index.expect("AV track");
         let g_sdc = &generated.tracks[generated.sdc_track_index.unwrap()];
         let r_sdc = &read.tracks[sdc];

@@ -19,9 +19,15 @@ pub fn shared_root() -> PathBuf {
         .collect()
 }
 
-/// True when running under CI (`CI=true`), where missing shared data is an error.
+/// True when running under CI (`CI` set to `true` or `1`, in any case, as CI services set
+/// it), where missing shared data is an error.
 pub fn in_ci() -> bool {
-    std::env::var("CI").map(|v| v == "true").unwrap_or(false)
+    ci_value(std::env::var("CI").ok().as_deref())
+}
+
+/// Whether a value of `CI` (`None` = unset) means "running under CI".
+pub fn ci_value(value: Option<&str>) -> bool {
+    value.is_some_and(|v| v.trim().eq_ignore_ascii_case("true") || v.trim() == "1")
 }
 
 /// The path of `relative` inside the shared folder, or `None` (after printing a notice) when it

@@ -506,10 +506,16 @@ impl TrainConfig {
             proposals: 6,
             horizon: 80,
             subsampling: 5,
+            // A network this small, trained for minutes, does not overfit: dropout only
+            // slows it (its random masks were ~8 % of a step in a profile).
+            dropout: 0.0,
+            geglu_dropout: 0.0,
             ..ModelBConfig::tra_dec_b()
         });
-        // Scenes per batch (8 targets each).
-        c.data.batch_size = 4;
+        // Scenes per batch (8 targets each). With dropout off, one scene per step trained at
+        // 1.47 scenes/s on 2 cores against 0.76 for four scenes with dropout: 4x the steps
+        // in the demo's budget, which is what reaches the demo's target.
+        c.data.batch_size = 1;
         c
     }
 

@@ -28,6 +28,50 @@ pub struct Args {
     /// Also write the metrics as JSON (the fixture schema) to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Score a WOMD submission even when `validate-submission` finds errors in its predictions
+    /// (NaN coordinates, wrong point counts, duplicates, ...), as the official op does. By
+    /// default such a submission is refused, as the server refuses it. Header problems (missing
+    /// account name, parameter count) only warn either way: they change no score.
+    #[arg(long)]
+    pub allow_invalid: bool,
+}
+
+/// Runs the submission validator before scoring: errors in the predictions stop the evaluation
+/// (unless `allow_invalid`), header problems and warnings are printed to stderr.
+fn check_womd_submission(args: &Args, config: &metrics::MotionMetricsConfig) -> Result<()> {
+    let report = metrics::validate_submission(&args.scenarios, &args.submission, config)?;
+    let errors: Vec<String> = report.prediction_errors().map(|p| p.to_string()).collect();
+    for p in report.problems.iter().filter(|p| p.kind.is_header()) {
+        eprintln!("note: {p} (not scored; the server would need it)");
+    }
+    if errors.is_empty() {
+        return Ok(());
+    }
+    if args.allow_invalid {
+        eprintln!(
+            "warning: {}: {} error(s) in the predictions, scored anyway (--allow-invalid); first: {}",
+            args.submission.display(),
+            errors.len(),
+            errors[0]
+        );
+        return Ok(());
+    }
+    const SHOWN: usize = 10;
+    let mut text = errors
+        .iter()
+        .take(SHOWN)
+        .cloned()
+        .collect::<Vec<_>>()
+        .join("\n  ");
+    if errors.len() > SHOWN {
+        text.push_str(&format!("\n  ... and {} more", errors.len() - SHOWN));
+    }
+    anyhow::bail!(
+        "{}: {} error(s) in the predictions (see `redmotion validate-submission`); the server \
+         would not score it; --allow-invalid scores it anyway:\n  {text}",
+        args.submission.display(),
+        errors.len()
+    )
 }
 
 /// The metrics config from `--metrics-config`, or the challenge default.
@@ -46,6 +90,7 @@ pub fn run(args: Args) -> Result<()> {
     let (table, json) = match args.format {
         Format::Womd => {
             let config = metrics_config(args.metrics_config.as_ref())?;
+            check_womd_submission(&args, &config)?;
             let report = metrics::evaluate_womd(&args.scenarios, &args.submission, &config)?;
             (report.to_table(), report.to_json())
         }

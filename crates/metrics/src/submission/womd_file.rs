@@ -292,6 +292,8 @@ pub fn write_tar_gz(
             .unwrap_or(&[]);
         let bytes = build_submission(header, part).encode_to_vec();
         let mut h = tar::Header::new_gnu();
+        // '0' (regular file), not the old-style NUL typeflag a fresh header carries.
+        h.set_entry_type(tar::EntryType::Regular);
         h.set_size(bytes.len() as u64);
         h.set_mode(0o644);
         h.set_cksum();

@@ -9,19 +9,33 @@ pub fn device() -> burn::tensor::Device {
     model::device::env_device().unwrap_or_else(|e| panic!("{e}"))
 }
 
-/// Factor on every tolerance: 1 on the CPU (the fixture README's tolerances), else
-/// `REDMOTION_PARITY_TOL_SCALE` (default 1) — GPU kernels reduce in other orders and use
-/// their own exp/erf, so a GPU may need a stated looser bound; the device check reports it.
+/// Factor on every tolerance: 1 on the CPU, always (the fixture README's tolerances hold
+/// there); on a GPU device `REDMOTION_PARITY_TOL_SCALE` (default 1) — GPU kernels reduce in
+/// other orders and use their own exp/erf, so a GPU may need a stated looser bound; the
+/// device check reports it. Setting it for a CPU run is an error, not a silent loosening.
 pub fn tol_scale() -> f32 {
-    match std::env::var("REDMOTION_PARITY_TOL_SCALE") {
-        Ok(v) if !v.trim().is_empty() => v
-            .trim()
-            .parse::<f32>()
-            .ok()
-            .filter(|x| x.is_finite() && *x >= 1.0)
-            .unwrap_or_else(|| panic!("REDMOTION_PARITY_TOL_SCALE={v}: expected a number >= 1")),
-        _ => 1.0,
+    let spec = model::device::DeviceSpec::from_env().unwrap_or_else(|e| panic!("{e}"));
+    let value = std::env::var("REDMOTION_PARITY_TOL_SCALE").unwrap_or_default();
+    tol_scale_for(spec.is_gpu(), &value)
+}
+
+/// [`tol_scale`] for a device kind and a value of the variable ("" = unset).
+pub fn tol_scale_for(gpu: bool, value: &str) -> f32 {
+    let v = value.trim();
+    if v.is_empty() {
+        return 1.0;
     }
+    let scale = v
+        .parse::<f32>()
+        .ok()
+        .filter(|x| x.is_finite() && *x >= 1.0)
+        .unwrap_or_else(|| panic!("REDMOTION_PARITY_TOL_SCALE={v}: expected a number >= 1"));
+    assert!(
+        gpu || scale == 1.0,
+        "REDMOTION_PARITY_TOL_SCALE={v} on the CPU: the fixture tolerances hold on the CPU \
+         unscaled; only a GPU device (REDMOTION_DEVICE) may scale them"
+    );
+    scale
 }
 
 /// Read a fixture safetensors file (path from `testdata::require_shared!`).
@@ -106,8 +120,16 @@ pub fn assert_rel(name: &str, got: f32, want: f32, rtol: f32) {
     );
 }
 
-/// Relative L2 error ||g - w|| / ||w||.
+/// Relative L2 error ||g - w|| / ||w||; the lengths must agree (a short `got` would
+/// otherwise compare only a prefix).
 pub fn rel_l2(got: &[f32], want: &[f32]) -> f32 {
+    assert_eq!(
+        got.len(),
+        want.len(),
+        "relative L2 error of {} values against {}",
+        got.len(),
+        want.len()
+    );
     let num: f64 = got
         .iter()
         .zip(want)

@@ -111,6 +111,12 @@ impl Iterator for ScenarioReader {
         loop {
             let record = match self.records.next()? {
                 Ok(r) => r,
+                // Intact framing, damaged data: skippable like an undecodable record.
+                Err(e @ SceneError::DataCrc { .. }) if self.skip_corrupt => {
+                    tracing::warn!("skipping corrupt record: {e}");
+                    self.skipped += 1;
+                    continue;
+                }
                 Err(e) => return Some(Err(e)),
             };
             match decode_scenario(self.records.path(), &record) {
