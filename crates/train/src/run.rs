@@ -317,17 +317,21 @@ impl Trainer<'_> {
                 if improved { "  * best" } else { "" }
             ));
         } else {
+            // Variant B's validation has no constant-velocity line (its fields are absent):
+            // say nothing rather than "NaN".
+            let cv = match (m.cv_min_ade_10hz, m.ratio_to_cv) {
+                (Some(cv), Some(r)) => format!(", constant velocity {cv:.3} m, ratio {r:.2}"),
+                _ => String::new(),
+            };
             self.say(&format!(
-            "step {:>6}  val loss {:.3}  minADE {:.3} m  minFDE {:.3} m  (10 Hz minADE {:.3} m, constant velocity {:.3} m, ratio {:.2}){}",
-            self.st.step,
-            m.val_loss,
-            m.min_ade,
-            m.min_fde,
-            m.min_ade_10hz,
-            m.cv_min_ade_10hz.unwrap_or(f64::NAN),
-            m.ratio_to_cv.unwrap_or(f64::NAN),
-            if improved { "  * best" } else { "" }
-        ));
+                "step {:>6}  val loss {:.3}  minADE {:.3} m  minFDE {:.3} m  (10 Hz minADE {:.3} m{cv}){}",
+                self.st.step,
+                m.val_loss,
+                m.min_ade,
+                m.min_fde,
+                m.min_ade_10hz,
+                if improved { "  * best" } else { "" }
+            ));
         }
         self.st.last_val = Some(m);
         if improved {

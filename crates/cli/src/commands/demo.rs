@@ -279,11 +279,13 @@ pub fn run(args: Args) -> Result<()> {
 
     let mut text = String::new();
     text.push_str(&format!(
-        "\nredmotion demo: {:.1} min in all ({:.1} min training, {} steps, {:.0} samples/s, {} parameters)\n\n",
+        "\nredmotion demo: {:.1} min in all ({:.1} min training, {} steps, {:.1} {}/s, {} parameters)\n\n",
         total_s / 60.0,
         summary.wall_s / 60.0,
         summary.steps,
         summary.samples_per_s,
+        // A variant-B sample is a scene of 8 targets.
+        if config.variant() == "b" { "scenes" } else { "samples" },
         summary.num_params
     ));
     text.push_str(&format!(
