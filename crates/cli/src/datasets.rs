@@ -115,14 +115,8 @@ pub fn for_each_scenario(
             for ex in scene::womd::tf_example::ExampleReader::open(&input.path)? {
                 match ex.and_then(|e| e.to_scenario()) {
                     Ok(s) => f(s)?,
-                    Err(
-                        // Broken framing ends the file; a data CRC error is one bad record.
-                        e @ (scene::SceneError::Truncated { .. }
-                        | scene::SceneError::LengthCrc { .. }
-                        | scene::SceneError::RecordTooLarge { .. }
-                        | scene::SceneError::Io { .. }),
-                    ) => return Err(e.into()),
-                    Err(e) if skip_corrupt => {
+                    // One bad record (framing intact) is skipped; broken framing ends the file.
+                    Err(e) if skip_corrupt && e.is_skippable_record() => {
                         tracing::warn!("skipping corrupt record: {e}");
                         skipped += 1;
                     }

@@ -124,15 +124,7 @@ fn every_fixture_case_is_covered() {
         return;
     };
     let dir = readme.parent().unwrap();
-    let mut cases: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| {
-            let name = e.unwrap().file_name().to_string_lossy().into_owned();
-            let stem = name.strip_suffix(".json")?;
-            (stem != "synthetic_scenarios").then(|| stem.to_string())
-        })
-        .collect();
-    cases.sort();
+    let cases = testdata::fixture_cases(dir, &["synthetic_scenarios"]);
     for c in &cases {
         assert!(
             COVERED.contains(&c.as_str()),

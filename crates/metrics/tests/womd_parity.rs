@@ -209,15 +209,7 @@ fn every_fixture_case_is_covered() {
         "synth_single_overlap_cv",
         "synth_single_parking_cv",
     ];
-    let mut cases: Vec<String> = std::fs::read_dir(readme.parent().unwrap())
-        .unwrap()
-        .filter_map(|e| {
-            let name = e.unwrap().file_name().to_string_lossy().into_owned();
-            let stem = name.strip_suffix(".json")?;
-            (stem != "synthetic_scenarios").then(|| stem.to_string())
-        })
-        .collect();
-    cases.sort();
+    let cases = testdata::fixture_cases(readme.parent().unwrap(), &["synthetic_scenarios"]);
     for c in &cases {
         assert!(
             covered.contains(&c.as_str()),

@@ -74,6 +74,20 @@ pub enum SceneError {
 }
 
 impl SceneError {
+    /// Whether the error concerns one record only while the file's framing is intact (a data
+    /// CRC mismatch, a record that does not decode or is not a valid scenario), so that a
+    /// reader can skip the record and go on. Everything else (I/O, truncation, a bad length
+    /// CRC, an oversized record) ends the file.
+    pub fn is_skippable_record(&self) -> bool {
+        matches!(
+            self,
+            SceneError::DataCrc { .. }
+                | SceneError::Decode { .. }
+                | SceneError::BadRecord { .. }
+                | SceneError::Invalid { .. }
+        )
+    }
+
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         SceneError::Io {
             path: path.into(),

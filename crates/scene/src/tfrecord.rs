@@ -196,7 +196,7 @@ impl<R: Read> Iterator for RecordReader<R> {
                 self.done = true;
                 None
             }
-            Err(e @ SceneError::DataCrc { .. }) => Some(Err(e)),
+            Err(e) if e.is_skippable_record() => Some(Err(e)),
             Err(e) => {
                 self.done = true;
                 Some(Err(e))

@@ -117,6 +117,21 @@ fn remove_stale_temp_dirs() {
     }
 }
 
+/// The cases of a fixture folder: the stems of its `*.json` files except `except`, sorted
+/// (for the checks that every fixture case has a test).
+pub fn fixture_cases(dir: &Path, except: &[&str]) -> Vec<String> {
+    let mut cases: Vec<String> = std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", dir.display()))
+        .filter_map(|e| {
+            let name = e.ok()?.file_name().to_string_lossy().into_owned();
+            let stem = name.strip_suffix(".json")?;
+            (!except.contains(&stem)).then(|| stem.to_string())
+        })
+        .collect();
+    cases.sort();
+    cases
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -112,7 +112,7 @@ impl Iterator for ScenarioReader {
             let record = match self.records.next()? {
                 Ok(r) => r,
                 // Intact framing, damaged data: skippable like an undecodable record.
-                Err(e @ SceneError::DataCrc { .. }) if self.skip_corrupt => {
+                Err(e) if self.skip_corrupt && e.is_skippable_record() => {
                     tracing::warn!("skipping corrupt record: {e}");
                     self.skipped += 1;
                     continue;
