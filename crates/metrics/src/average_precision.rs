@@ -2,14 +2,14 @@
 //! in the float precision of the official code (precision and recall are `float` there).
 
 /// One scored trajectory of one bucket: its raw confidence and whether it is a true positive.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PrSample {
     pub confidence: f32,
     pub true_positive: bool,
 }
 
 /// The samples of one trajectory-type bucket and its number of ground-truth objects.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct PrBucket {
     pub samples: Vec<PrSample>,
     /// Objects that contributed at least one sample (the recall denominator).

@@ -8,7 +8,7 @@
 use crate::error::{MetricsError, Result};
 
 /// One measurement horizon with its miss thresholds (`MeasurementStepConfig`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepConfig {
     /// Index into the 2 Hz prediction points (5 = 3 s, 9 = 5 s, 15 = 8 s in the challenge).
     pub measurement_step: usize,
@@ -19,7 +19,7 @@ pub struct StepConfig {
 }
 
 /// `MotionMetricsConfig` (fields 1..10 of the proto).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MotionMetricsConfig {
     pub track_steps_per_second: usize,
     pub prediction_steps_per_second: usize,
@@ -377,5 +377,143 @@ mod tests {
         assert_eq!(c.speed_scale(20.0), 1.0);
         let mid = 1.4f32 as f64 + 4.8;
         assert!((c.speed_scale(mid) - 0.75).abs() < 1e-6);
+    }
+}
+
+/// `MotionMetricsConfig` on the wire (`motion_metrics.proto`, fields 1..10).
+#[derive(Clone, PartialEq, prost::Message)]
+struct ConfigProto {
+    #[prost(int32, optional, tag = "1")]
+    track_steps_per_second: Option<i32>,
+    #[prost(int32, optional, tag = "2")]
+    prediction_steps_per_second: Option<i32>,
+    #[prost(int32, optional, tag = "3")]
+    track_history_samples: Option<i32>,
+    #[prost(int32, optional, tag = "4")]
+    track_future_samples: Option<i32>,
+    #[prost(float, optional, tag = "5")]
+    speed_lower_bound: Option<f32>,
+    #[prost(float, optional, tag = "6")]
+    speed_upper_bound: Option<f32>,
+    #[prost(float, optional, tag = "7")]
+    speed_scale_lower: Option<f32>,
+    #[prost(float, optional, tag = "8")]
+    speed_scale_upper: Option<f32>,
+    #[prost(message, repeated, tag = "9")]
+    step_configurations: Vec<StepProto>,
+    #[prost(int32, optional, tag = "10")]
+    max_predictions: Option<i32>,
+}
+
+#[derive(Clone, PartialEq, prost::Message)]
+struct StepProto {
+    #[prost(int32, optional, tag = "1")]
+    measurement_step: Option<i32>,
+    #[prost(float, optional, tag = "2")]
+    lateral_miss_threshold: Option<f32>,
+    #[prost(float, optional, tag = "3")]
+    longitudinal_miss_threshold: Option<f32>,
+}
+
+impl MotionMetricsConfig {
+    /// Parses a serialized `MotionMetricsConfig` (what `config.SerializeToString()` gives, the
+    /// form MTR and HPTR pass to the op). Fields not set keep the challenge values (the proto's
+    /// defaults), except `step_configurations`, which are replaced when any is given, as in
+    /// [`Self::from_textproto`].
+    pub fn from_proto_bytes(bytes: &[u8]) -> Result<Self> {
+        let p =
+            <ConfigProto as prost::Message>::decode(bytes).map_err(|e| MetricsError::Config {
+                what: format!("not a serialized MotionMetricsConfig: {e}"),
+            })?;
+        let count = |name: &str, v: i32| -> Result<usize> {
+            usize::try_from(v).map_err(|_| MetricsError::Config {
+                what: format!("{name} = {v} is negative"),
+            })
+        };
+        let mut c = Self::challenge();
+        if let Some(v) = p.track_steps_per_second {
+            c.track_steps_per_second = count("track_steps_per_second", v)?;
+        }
+        if let Some(v) = p.prediction_steps_per_second {
+            c.prediction_steps_per_second = count("prediction_steps_per_second", v)?;
+        }
+        if let Some(v) = p.track_history_samples {
+            c.track_history_samples = count("track_history_samples", v)?;
+        }
+        if let Some(v) = p.track_future_samples {
+            c.track_future_samples = count("track_future_samples", v)?;
+        }
+        c.speed_lower_bound = p.speed_lower_bound.unwrap_or(c.speed_lower_bound);
+        c.speed_upper_bound = p.speed_upper_bound.unwrap_or(c.speed_upper_bound);
+        c.speed_scale_lower = p.speed_scale_lower.unwrap_or(c.speed_scale_lower);
+        c.speed_scale_upper = p.speed_scale_upper.unwrap_or(c.speed_scale_upper);
+        if !p.step_configurations.is_empty() {
+            c.step_configurations = p
+                .step_configurations
+                .iter()
+                .map(|s| {
+                    Ok(StepConfig {
+                        measurement_step: count(
+                            "step_configurations.measurement_step",
+                            s.measurement_step.unwrap_or(0),
+                        )?,
+                        lateral_miss_threshold: s.lateral_miss_threshold.unwrap_or(0.0),
+                        longitudinal_miss_threshold: s.longitudinal_miss_threshold.unwrap_or(0.0),
+                    })
+                })
+                .collect::<Result<_>>()?;
+        }
+        if let Some(v) = p.max_predictions {
+            c.max_predictions = count("max_predictions", v)?;
+        }
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The serialized form of this config (the inverse of [`Self::from_proto_bytes`]).
+    pub fn to_proto_bytes(&self) -> Vec<u8> {
+        let int = |v: usize| Some(i32::try_from(v).unwrap_or(i32::MAX));
+        let p = ConfigProto {
+            track_steps_per_second: int(self.track_steps_per_second),
+            prediction_steps_per_second: int(self.prediction_steps_per_second),
+            track_history_samples: int(self.track_history_samples),
+            track_future_samples: int(self.track_future_samples),
+            speed_lower_bound: Some(self.speed_lower_bound),
+            speed_upper_bound: Some(self.speed_upper_bound),
+            speed_scale_lower: Some(self.speed_scale_lower),
+            speed_scale_upper: Some(self.speed_scale_upper),
+            step_configurations: self
+                .step_configurations
+                .iter()
+                .map(|s| StepProto {
+                    measurement_step: int(s.measurement_step),
+                    lateral_miss_threshold: Some(s.lateral_miss_threshold),
+                    longitudinal_miss_threshold: Some(s.longitudinal_miss_threshold),
+                })
+                .collect(),
+            max_predictions: int(self.max_predictions),
+        };
+        prost::Message::encode_to_vec(&p)
+    }
+}
+
+#[cfg(test)]
+mod proto_bytes_tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_and_defaults() {
+        let mut c = MotionMetricsConfig::challenge();
+        c.max_predictions = 3;
+        c.step_configurations.truncate(2);
+        let back = MotionMetricsConfig::from_proto_bytes(&c.to_proto_bytes()).unwrap();
+        assert_eq!(back, c);
+        // An empty message is the challenge config (the proto's defaults).
+        assert_eq!(
+            MotionMetricsConfig::from_proto_bytes(&[]).unwrap(),
+            MotionMetricsConfig::challenge()
+        );
+        let e = MotionMetricsConfig::from_proto_bytes(&[0xff, 0xff]).unwrap_err();
+        assert!(e.to_string().contains("MotionMetricsConfig"), "{e}");
     }
 }

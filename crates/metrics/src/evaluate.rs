@@ -240,6 +240,36 @@ pub fn evaluate_womd(
     Ok(WomdReport::from_accumulator(&acc))
 }
 
+/// A WOMD evaluation with the validator's findings.
+#[derive(Debug, Clone)]
+pub struct ValidatedEvaluation {
+    pub report: WomdReport,
+    /// Every problem the validator found (header problems and warnings included).
+    pub validation: ValidationReport,
+}
+
+/// `redmotion evaluate` on WOMD: validates the submission first and refuses one with errors in
+/// its predictions (NaN coordinates, wrong point counts, duplicates, ...) as the server does
+/// ([`MetricsError::InvalidSubmission`]), unless `allow_invalid` (then it is scored as the
+/// official op scores it). Header problems never refuse: they change no score.
+pub fn evaluate_womd_validated(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+    allow_invalid: bool,
+) -> Result<ValidatedEvaluation> {
+    let validation = validate_submission(scenario_paths, submission, config)?;
+    if !allow_invalid && validation.prediction_errors().next().is_some() {
+        let mut refused = validation;
+        refused.problems.retain(|p| !p.kind.is_header());
+        return Err(MetricsError::InvalidSubmission {
+            report: Box::new(refused),
+        });
+    }
+    let report = evaluate_womd(scenario_paths, submission, config)?;
+    Ok(ValidatedEvaluation { report, validation })
+}
+
 /// Validates a submission file against WOMD Scenario TFRecords (files, directories or globs).
 /// Problems of the submission are in the report (never an `Err`); `Err` means the inputs could
 /// not be read.

@@ -10,6 +10,7 @@
 //! - [`mpa`]: MPA confidence rescoring.
 //! - [`submission`]: WOMD submission protos, `.binproto` and `.tar.gz` files; AV2 parquet.
 //! - [`validate`]: the submission validator.
+//! - [`op`]: the official `motion_metrics` op's interface on plain tensors.
 //! - [`evaluate`]: file-level and in-memory entry points for the CLI and training code.
 
 pub mod av2_metrics;
@@ -21,6 +22,7 @@ pub mod geometry;
 pub mod ground_truth;
 pub mod l5kit;
 pub mod mpa;
+pub mod op;
 pub mod prediction;
 pub mod report;
 pub mod submission;
@@ -31,8 +33,8 @@ pub mod womd;
 pub use config::{MotionMetricsConfig, StepConfig};
 pub use error::{MetricsError, Result};
 pub use evaluate::{
-    evaluate_av2, evaluate_av2_predictions, evaluate_predictions, evaluate_womd,
-    validate_submission,
+    ValidatedEvaluation, evaluate_av2, evaluate_av2_predictions, evaluate_predictions,
+    evaluate_womd, evaluate_womd_validated, validate_submission,
 };
 pub use prediction::{AgentTrajectory, JointMode, PredictionGroup, ScenarioPrediction};
 pub use report::WomdReport;

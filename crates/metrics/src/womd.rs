@@ -394,7 +394,7 @@ pub fn measure_group(
 }
 
 /// Sum and count of a mean metric.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct MeanAccumulator {
     pub sum: f64,
     pub count: u64,
@@ -422,7 +422,7 @@ impl MeanAccumulator {
 }
 
 /// Accumulated statistics of one (object type, measurement step).
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct StepStats {
     pub min_ade: MeanAccumulator,
     pub min_fde: MeanAccumulator,
@@ -483,7 +483,9 @@ pub struct BreakdownMetrics {
 }
 
 /// Mergeable accumulator over any number of scenarios (merge partial results from threads).
-#[derive(Debug, Clone, PartialEq)]
+/// Serializable, so that partial results of other processes (data-parallel workers, shards)
+/// merge exactly: the match lists themselves travel, not averages.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct WomdAccumulator {
     pub config: MotionMetricsConfig,
     /// Per object type, one entry per `config.step_configurations`.
@@ -574,6 +576,23 @@ impl WomdAccumulator {
         }
         self.scenarios += 1;
         Ok(())
+    }
+
+    /// The accumulator as bytes (its config, counts and every match list), for sending partial
+    /// results between processes; [`Self::from_bytes`] reads them back exactly.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        postcard::to_stdvec(self).expect("an accumulator always serializes")
+    }
+
+    /// Reads [`Self::to_bytes`] output.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        postcard::from_bytes(bytes)
+            .map_err(|e| MetricsError::invalid(format!("not a serialized WOMD accumulator: {e}")))
+    }
+
+    /// Whether `other` can be merged into this one (same config).
+    pub fn can_merge(&self, other: &WomdAccumulator) -> bool {
+        self.config == other.config
     }
 
     /// Merges another partial accumulator (same config) into this one.

@@ -4,6 +4,7 @@
 //! - [`tfrecord`]: TFRecord framing with both masked CRC-32C checks.
 //! - [`womd`]: WOMD `Scenario` protos (reader, writer, streaming over shards) and WOMD v1.0
 //!   `tf.Example` records.
+//! - [`parallel`]: decoding shards on several threads, results in file and record order.
 //! - [`inputs`]: expansion of files, directories and globs into shard lists.
 //!
 //! Argoverse 2 lives in the `av2` crate so that the parquet/arrow stack is compiled only where
@@ -11,6 +12,7 @@
 
 pub mod error;
 pub mod inputs;
+pub mod parallel;
 pub mod scenario;
 pub mod summary;
 pub mod tfrecord;

@@ -211,3 +211,26 @@ pub fn write_dataset(
     std::fs::write(&path, json).map_err(|source| SynthError::Io { path, source })?;
     Ok(summary)
 }
+
+/// Scenario `index` of the dataset with `seed` exactly as [`write_dataset`] writes it in
+/// `format` (AV2: with the focal track, city, map id and UUID of [`crate::av2_facts`]), in
+/// memory.
+pub fn dataset_scenario(
+    config: &SynthConfig,
+    seed: u64,
+    index: u64,
+    format: OutputFormat,
+) -> Result<Scenario, SynthError> {
+    let scenario = generate_scenario_on(config, seed, index, format.timeline())?;
+    match format {
+        OutputFormat::Womd => Ok(scenario),
+        #[cfg(feature = "av2")]
+        OutputFormat::Av2 => {
+            crate::av2_facts::as_av2_scenario(scenario, seed, index, config.max_tracks_to_predict)
+        }
+        #[cfg(not(feature = "av2"))]
+        OutputFormat::Av2 => Err(SynthError::Request(
+            "AV2 output needs the synth crate's `av2` feature".into(),
+        )),
+    }
+}

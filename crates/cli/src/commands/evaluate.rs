@@ -36,42 +36,61 @@ pub struct Args {
     pub allow_invalid: bool,
 }
 
-/// Runs the submission validator before scoring: errors in the predictions stop the evaluation
-/// (unless `allow_invalid`), header problems and warnings are printed to stderr.
-fn check_womd_submission(args: &Args, config: &metrics::MotionMetricsConfig) -> Result<()> {
-    let report = metrics::validate_submission(&args.scenarios, &args.submission, config)?;
-    let errors: Vec<String> = report.prediction_errors().map(|p| p.to_string()).collect();
-    for p in report.problems.iter().filter(|p| p.kind.is_header()) {
+/// Scores a WOMD submission after the validator (`metrics::evaluate_womd_validated`): header
+/// problems are printed as notes, errors in the predictions refuse it unless `allow_invalid`.
+fn evaluate_womd(
+    args: &Args,
+    config: &metrics::MotionMetricsConfig,
+) -> Result<metrics::WomdReport> {
+    let evaluation = match metrics::evaluate_womd_validated(
+        &args.scenarios,
+        &args.submission,
+        config,
+        args.allow_invalid,
+    ) {
+        Ok(e) => e,
+        Err(metrics::MetricsError::InvalidSubmission { report }) => {
+            const SHOWN: usize = 10;
+            let errors: Vec<String> = report.prediction_errors().map(|p| p.to_string()).collect();
+            let mut text = errors
+                .iter()
+                .take(SHOWN)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join("\n  ");
+            if errors.len() > SHOWN {
+                text.push_str(&format!("\n  ... and {} more", errors.len() - SHOWN));
+            }
+            anyhow::bail!(
+                "{}: {} error(s) in the predictions (see `redmotion validate-submission`); the \
+                 server would not score it; --allow-invalid scores it anyway:\n  {text}",
+                args.submission.display(),
+                errors.len()
+            )
+        }
+        Err(e) => return Err(e.into()),
+    };
+    for p in evaluation
+        .validation
+        .problems
+        .iter()
+        .filter(|p| p.kind.is_header())
+    {
         eprintln!("note: {p} (not scored; the server would need it)");
     }
-    if errors.is_empty() {
-        return Ok(());
-    }
-    if args.allow_invalid {
+    let errors: Vec<String> = evaluation
+        .validation
+        .prediction_errors()
+        .map(|p| p.to_string())
+        .collect();
+    if let Some(first) = errors.first() {
         eprintln!(
-            "warning: {}: {} error(s) in the predictions, scored anyway (--allow-invalid); first: {}",
+            "warning: {}: {} error(s) in the predictions, scored anyway (--allow-invalid); first: {first}",
             args.submission.display(),
             errors.len(),
-            errors[0]
         );
-        return Ok(());
     }
-    const SHOWN: usize = 10;
-    let mut text = errors
-        .iter()
-        .take(SHOWN)
-        .cloned()
-        .collect::<Vec<_>>()
-        .join("\n  ");
-    if errors.len() > SHOWN {
-        text.push_str(&format!("\n  ... and {} more", errors.len() - SHOWN));
-    }
-    anyhow::bail!(
-        "{}: {} error(s) in the predictions (see `redmotion validate-submission`); the server \
-         would not score it; --allow-invalid scores it anyway:\n  {text}",
-        args.submission.display(),
-        errors.len()
-    )
+    Ok(evaluation.report)
 }
 
 /// The metrics config from `--metrics-config`, or the challenge default.
@@ -90,8 +109,7 @@ pub fn run(args: Args) -> Result<()> {
     let (table, json) = match args.format {
         Format::Womd => {
             let config = metrics_config(args.metrics_config.as_ref())?;
-            check_womd_submission(&args, &config)?;
-            let report = metrics::evaluate_womd(&args.scenarios, &args.submission, &config)?;
+            let report = evaluate_womd(&args, &config)?;
             (report.to_table(), report.to_json())
         }
         Format::Av2 => {

@@ -22,8 +22,9 @@ mod wire {
     }
     #[derive(Clone, PartialEq, prost::Message)]
     pub struct Features {
-        #[prost(map = "string, message", tag = "1")]
-        pub feature: std::collections::HashMap<String, Feature>,
+        // Sorted, so that encoding is deterministic (keys in byte order).
+        #[prost(btree_map = "string, message", tag = "1")]
+        pub feature: std::collections::BTreeMap<String, Feature>,
     }
     #[derive(Clone, PartialEq, prost::Message)]
     pub struct Feature {
@@ -515,4 +516,94 @@ impl Iterator for ExampleReader {
 /// Reads every example of one TFRecord file.
 pub fn read_examples(path: impl AsRef<Path>) -> Result<Vec<ExampleScene>> {
     ExampleReader::open(path)?.collect()
+}
+
+impl ExampleScene {
+    /// The serialized `tf.train.Example` of these features (the inverse of [`Self::decode`]:
+    /// decoding the bytes gives the same features), keys in sorted order, so the same features
+    /// always give the same bytes.
+    pub fn encode(&self) -> Vec<u8> {
+        let feature = self
+            .features
+            .iter()
+            .map(|(key, values)| {
+                let kind = match values {
+                    FeatureValues::Bytes(v) => {
+                        wire::Kind::Bytes(wire::BytesList { value: v.clone() })
+                    }
+                    FeatureValues::Float(v) => {
+                        wire::Kind::Float(wire::FloatList { value: v.clone() })
+                    }
+                    FeatureValues::Int64(v) => {
+                        wire::Kind::Int64(wire::Int64List { value: v.clone() })
+                    }
+                };
+                (key.clone(), wire::Feature { kind: Some(kind) })
+            })
+            .collect();
+        let ex = wire::Example {
+            features: Some(wire::Features { feature }),
+        };
+        prost::Message::encode_to_vec(&ex)
+    }
+
+    /// A scene from feature arrays made elsewhere (to be written with [`write_examples`]); the
+    /// scenario id is the first value of the bytes feature `scenario/id`.
+    pub fn from_features(features: BTreeMap<String, FeatureValues>) -> Result<Self> {
+        let scenario_id = match features.get("scenario/id") {
+            Some(FeatureValues::Bytes(b)) if !b.is_empty() => {
+                String::from_utf8_lossy(&b[0]).into_owned()
+            }
+            _ => {
+                return Err(SceneError::Invalid {
+                    scenario: String::new(),
+                    what: "tf.Example features need a bytes feature `scenario/id`".into(),
+                });
+            }
+        };
+        Ok(Self {
+            scenario_id,
+            features,
+            path: PathBuf::from("<memory>"),
+            record: 0,
+        })
+    }
+}
+
+/// Writes `scenes` as `tf.train.Example` records of one TFRecord file.
+pub fn write_examples(path: impl AsRef<Path>, scenes: &[ExampleScene]) -> Result<()> {
+    let mut w = crate::tfrecord::RecordWriter::create(path)?;
+    for s in scenes {
+        w.write(&s.encode())?;
+    }
+    w.finish().map(|_| ())
+}
+
+#[cfg(test)]
+mod encode_tests {
+    use super::*;
+
+    #[test]
+    fn encode_decode_round_trip() {
+        let mut features = BTreeMap::new();
+        features.insert(
+            "scenario/id".to_string(),
+            FeatureValues::Bytes(vec![b"abc".to_vec()]),
+        );
+        features.insert(
+            "state/current/x".into(),
+            FeatureValues::Float(vec![1.5, -2.0]),
+        );
+        features.insert("state/id".into(), FeatureValues::Int64(vec![7, 8]));
+        let scene = ExampleScene::from_features(features).unwrap();
+        let record = Record {
+            index: 0,
+            offset: 0,
+            data: scene.encode(),
+        };
+        let back = ExampleScene::decode(Path::new("mem"), &record).unwrap();
+        assert_eq!(back.scenario_id, "abc");
+        assert_eq!(back.features, scene.features);
+        assert!(ExampleScene::from_features(BTreeMap::new()).is_err());
+    }
 }
