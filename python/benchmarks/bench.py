@@ -2,7 +2,7 @@
 
     python python/benchmarks/bench.py [--scenes 400] [--shards 8] [--runs 5] [--cli target/release/redmotion]
 
-Prints medians over --runs of: scenarios/s read into Scenario objects (womd.read), and with
+Prints medians over --runs (Python and CLI runs alternate) of: scenarios/s read into Scenario objects (womd.read), and with
 every scene converted to dense numpy arrays (to_arrays); the same read by `redmotion inspect`;
 objects/s evaluated by metrics.evaluate and by `redmotion evaluate`; objects/s of the drop-in
 motion_metrics on op-shaped batches; peak resident memory of this process and of the CLI.
@@ -18,6 +18,7 @@ import platform
 import resource
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 
@@ -34,6 +35,26 @@ def timed(fn, runs):
         out = fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times), out
+
+
+def timed_pair(fa, fb, runs):
+    """Median seconds of `fa` and `fb`, run alternately, so that the VM's drift hits both alike."""
+    ta, tb = [], []
+    for _ in range(runs):
+        for f, t in ((fa, ta), (fb, tb)):
+            t0 = time.perf_counter()
+            f()
+            t.append(time.perf_counter() - t0)
+    return statistics.median(ta), statistics.median(tb)
+
+
+def cli_peak_mib(cmd):
+    """Peak RSS of one CLI run, measured from a small fresh Python process (a child forked from
+    this one would count this process's pages too)."""
+    probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:], check=True, "
+             "capture_output=True); print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
+    out = subprocess.run([sys.executable, "-c", probe, *cmd], check=True, capture_output=True, text=True)
+    return int(out.stdout.strip()) / 1024
 
 
 def cv_predictions(scenes):
@@ -70,10 +91,12 @@ def main():
         size = sum(f.stat().st_size for f in data.glob("synthetic*"))
         print(f"data: {args.scenes} synthetic scenes in {args.shards} shards, {size / 1e6:.1f} MB")
 
-        t_read, n = timed(lambda: sum(1 for _ in womd.read(data)), args.runs)
+        n = sum(1 for _ in womd.read(data))
+        inspect_cmd = [args.cli, "inspect", str(data)]
+        t_read, t_cli = timed_pair(lambda: sum(1 for _ in womd.read(data)),
+                                   lambda: subprocess.run(inspect_cmd, check=True, capture_output=True),
+                                   args.runs)
         t_arr, _ = timed(lambda: sum(len(s.to_arrays()["states"]) for s in womd.read(data)), args.runs)
-        t_cli, _ = timed(lambda: subprocess.run([args.cli, "inspect", str(data)], check=True,
-                                                capture_output=True), args.runs)
         print(f"read     python womd.read            {n / t_read:9.1f} scenarios/s  ({t_read:.3f} s)")
         print(f"read     python read + to_arrays()   {n / t_arr:9.1f} scenarios/s  ({t_arr:.3f} s)")
         print(f"read     cli `redmotion inspect`     {n / t_cli:9.1f} scenarios/s  ({t_cli:.3f} s, "
@@ -85,10 +108,10 @@ def main():
         sub = pathlib.Path(tmp) / "cv.binproto"
         submission.write_womd(sub, preds, account_name="bench", unique_method_name="cv",
                               authors=["bench"], affiliation="bench", num_model_parameters="0")
-        t_eval, _ = timed(lambda: metrics.evaluate(data, sub), args.runs)
-        t_cli_eval, _ = timed(lambda: subprocess.run(
-            [args.cli, "evaluate", "--scenarios", str(data), "--submission", str(sub)],
-            check=True, capture_output=True), args.runs)
+        eval_cmd = [args.cli, "evaluate", "--scenarios", str(data), "--submission", str(sub)]
+        t_eval, t_cli_eval = timed_pair(lambda: metrics.evaluate(data, sub),
+                                        lambda: subprocess.run(eval_cmd, check=True, capture_output=True),
+                                        args.runs)
         print(f"evaluate python metrics.evaluate     {objects / t_eval:9.1f} objects/s    ({t_eval:.3f} s, "
               f"{objects} objects, validation included)")
         print(f"evaluate cli `redmotion evaluate`    {objects / t_cli_eval:9.1f} objects/s    ({t_cli_eval:.3f} s)")
@@ -109,10 +132,11 @@ def main():
                   object_type=rng.integers(1, 4, size=(b, a)))
         t_op, _ = timed(lambda: metrics.motion_metrics(**op), args.runs)
         print(f"op       python motion_metrics       {b * m / t_op:9.1f} objects/s    (B={b}, M={m}, A={a})")
+        cli_inspect, cli_eval = cli_peak_mib(inspect_cmd), cli_peak_mib(eval_cmd)
 
     me = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    print(f"peak RSS: this Python process {me:.0f} MiB, largest CLI run {kids:.0f} MiB")
+    print(f"peak RSS: this Python process {me:.0f} MiB (all of the above); CLI inspect {cli_inspect:.0f} MiB, "
+          f"CLI evaluate {cli_eval:.0f} MiB")
 
 
 if __name__ == "__main__":
