@@ -432,6 +432,13 @@ impl ModelBConfig {
         if !(self.hidden / self.local_heads).is_multiple_of(2) {
             return bad("LocalMHA head width must be even (rotary)");
         }
+        let width = self.hidden / self.local_heads;
+        if width > crate::host_attention::MAX_LOCAL_HEAD_WIDTH {
+            return Err(ModelError::Config(format!(
+                "LocalMHA head width hidden / local_heads = {width} exceeds {} (use more local_heads)",
+                crate::host_attention::MAX_LOCAL_HEAD_WIDTH
+            )));
+        }
         if !(0.0..1.0).contains(&self.dropout) || !(0.0..1.0).contains(&self.geglu_dropout) {
             return bad("dropout and geglu_dropout must be in [0, 1)");
         }
@@ -492,5 +499,27 @@ impl ModelConfig {
     /// Serialise to TOML.
     pub fn to_toml(&self) -> Result<String> {
         toml::to_string(self).map_err(|e| ModelError::Config(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A LocalMHA head wider than the host kernel's scratch row is a config error, not a panic
+    /// at the first forward.
+    #[test]
+    fn too_wide_local_heads_are_refused_by_validate() {
+        let mut c = ModelBConfig::tra_dec_b();
+        assert!(c.validate().is_ok());
+        c.hidden = 1024;
+        c.local_heads = 2;
+        c.tf_heads = 2;
+        c.cross_heads = 2;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("LocalMHA head width") && e.contains("512"),
+            "{e}"
+        );
     }
 }

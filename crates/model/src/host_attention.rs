@@ -15,8 +15,9 @@
 //! - [`local_mha_attention`]: model B's rotary exact-window `LocalMHA`.
 //!
 //! Semantics are those of burn's fused kernel (and PyTorch's where they agree): softmax over
-//! the keys of `scale·q·kᵀ + bias`; a row whose logits are all `-inf` gives 0 (PyTorch gives
-//! NaN; callers that need NaN use the decomposed path).
+//! the keys of `scale·q·kᵀ + bias`; a NaN logit makes its whole row NaN, as in PyTorch; a row
+//! whose logits are all `-inf` gives 0 (PyTorch gives NaN; callers that need NaN use the
+//! decomposed path).
 //!
 //! The one module of the workspace that allows `unsafe` (denied elsewhere): the `gemm` crate's
 //! entry point takes raw pointers and strides, and the vectorised softmax is selected with
@@ -93,7 +94,7 @@ pub(crate) fn attention(
             data: host(t),
             dims,
         };
-        debug_assert_eq!(dims[3], lk);
+        assert_eq!(dims[3], lk, "bias key length");
         bias
     });
     let (q, k, v) = (host(q), host(k), host(v));
@@ -137,8 +138,9 @@ pub(crate) fn block_local_attention(
     let device = q.device();
     let [b, n, d] = q.dims();
     let w = n / s;
-    debug_assert_eq!(w * s, n);
-    debug_assert_eq!(mask_bias.dims(), [b, w, 1, 3 * s]);
+    // Checked in release builds too: a mis-shaped mask would be half-applied silently.
+    assert_eq!(w * s, n, "tokens {n} not a multiple of the window {s}");
+    assert_eq!(mask_bias.dims(), [b, w, 1, 3 * s], "mask_bias shape");
     let mask = host(mask_bias);
     let (q, k, v) = (host(q), host(k), host(v));
     let scale = 1.0 / (d as f32).sqrt();
@@ -247,6 +249,9 @@ pub(crate) fn packed_attention(
 /// window-local positions (keys 0..3s, queries 2s..3s: the library's offset) applied after the
 /// look-around (so the `pad` rows outside the sequence are rotated too), queries scaled by
 /// 1/√dh before the rotation, `masked_fill`-form exact-window mask.
+/// The widest LocalMHA head the host kernel takes: its rotary scratch row lives on the stack.
+pub(crate) const MAX_LOCAL_HEAD_WIDTH: usize = 256;
+
 /// qkv: [B, N, 3·H·dh] (N a multiple of `s`), mask_bias: [B, 1, N/s, s, 3s],
 /// inv_freq: [dh/2] -> [B, N, H·dh]
 pub(crate) fn local_mha_attention(
@@ -263,9 +268,10 @@ pub(crate) fn local_mha_attention(
     let dh = d / heads;
     let half = dh / 2;
     let w = n / s;
-    debug_assert_eq!(w * s, n);
-    debug_assert_eq!(inv_freq.len(), half);
-    debug_assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s]);
+    // Checked in release builds too: a mis-shaped mask would be half-applied silently.
+    assert_eq!(w * s, n, "tokens {n} not a multiple of the window {s}");
+    assert_eq!(inv_freq.len(), half, "rotary frequencies");
+    assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s], "mask_bias shape");
     let mask = host(mask_bias);
     let x = host(qkv);
     // cos/sin for window positions 0..3s, [3s, dh] (both halves use the same frequencies)
@@ -281,7 +287,7 @@ pub(crate) fn local_mha_attention(
         for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
             let t = first_pos + r;
             let (cs, sn) = (&cos[t * dh..(t + 1) * dh], &sin[t * dh..(t + 1) * dh]);
-            let mut rot = [0f32; 256];
+            let mut rot = [0f32; MAX_LOCAL_HEAD_WIDTH];
             let rot = &mut rot[..dh];
             for c in 0..half {
                 rot[c] = -row[half + c];
@@ -292,7 +298,11 @@ pub(crate) fn local_mha_attention(
             }
         }
     };
-    assert!(dh <= 256, "head width {dh} > 256");
+    // `ModelBConfig::validate` refuses wider heads, so a user's config cannot reach this.
+    assert!(
+        dh <= MAX_LOCAL_HEAD_WIDTH,
+        "head width {dh} > {MAX_LOCAL_HEAD_WIDTH}"
+    );
     let scale = 1.0 / (dh as f32).sqrt();
     // one task per (batch, head, window) -> [B, H, N, dh], merged afterwards
     let mut per_head = vec![0f32; b * heads * n * dh];
@@ -477,7 +487,8 @@ enum BiasMode {
     Replace,
 }
 
-/// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0.
+/// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0; a NaN logit
+/// (skipped by the max reduction) turns into NaN in `exp` and so makes the whole row NaN.
 fn softmax_row(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -607,6 +618,16 @@ mod tests {
                 .map(|(a, b)| (a - b).abs())
                 .fold(0f32, f32::max);
             assert!(worst < 1e-5, "max |diff| {worst}");
+        }
+        // a NaN logit: its rows are NaN (PyTorch propagates it), the other batch's are not
+        let mut poisoned = vec![0.0f32; b * lk];
+        poisoned[1] = f32::NAN;
+        let poisoned = t(poisoned, [b, 1, 1, lk]);
+        let out = crate::to_vec(attention(q.clone(), k.clone(), v.clone(), Some(poisoned)));
+        let per_batch = out.len() / b;
+        assert!(out[..per_batch].iter().all(|x| x.is_nan()));
+        if b > 1 {
+            assert!(out[per_batch..].iter().all(|x| x.is_finite()));
         }
         // all keys -inf: 0, like burn's fused kernel
         let dead = t(vec![f32::NEG_INFINITY; b * lk], [b, 1, 1, lk]);

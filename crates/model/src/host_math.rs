@@ -12,7 +12,10 @@
 
 /// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
 /// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
-/// Below -87 (where e^x leaves the normal range) the result is 0.
+/// Below -87 (where e^x leaves the normal range) the result is 0; NaN stays NaN, so that a
+/// NaN logit poisons its softmax row as in PyTorch. Not for x above ~88: the exponent bits
+/// overflow there and the result is wrong, not infinite. Both callers stay far below (the
+/// softmax passes x - max <= 0, `erfc_nonneg` passes p - a² <= 0).
 #[inline(always)]
 pub(crate) fn exp(x: f32) -> f32 {
     const LOG2E: f32 = std::f32::consts::LOG2_E;
@@ -42,7 +45,13 @@ pub(crate) fn exp(x: f32) -> f32 {
     let p = C[0]
         + r * (C[1] + r * (C[2] + r * (C[3] + r * (C[4] + r * (C[5] + r * (C[6] + r * C[7]))))));
     let scale = f32::from_bits(((ni + 127) as u32) << 23);
-    if x < -87.0 { 0.0 } else { p * scale }
+    if x < -87.0 {
+        0.0
+    } else if x.is_nan() {
+        x
+    } else {
+        p * scale
+    }
 }
 
 /// erfc(a) for a >= 0 with relative error < 1e-7: t·e^(−a² + P(t)), t = 1 / (1 + a/2), P of
@@ -139,6 +148,7 @@ mod tests {
         assert_eq!(exp(0.0), 1.0);
         assert_eq!(exp(-100.0), 0.0);
         assert_eq!(exp(f32::NEG_INFINITY), 0.0);
+        assert!(exp(f32::NAN).is_nan());
     }
 
     #[test]
