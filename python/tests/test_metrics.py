@@ -245,3 +245,47 @@ def test_evaluate_av2_fixtures(shared):
         assert got["num_scenarios"] == want["num_scenarios"]
         for key, w in want["mean"].items():
             assert abs(got["mean"][key] - w) <= 1e-9 + 1e-9 * abs(w), (case, key, got["mean"][key], w)
+
+
+def _crc32c(data: bytes) -> int:
+    table = []
+    for i in range(256):
+        c = i
+        for _ in range(8):
+            c = (c >> 1) ^ 0x82F63B78 if c & 1 else c >> 1
+        table.append(c)
+    c = 0xFFFFFFFF
+    for b in data:
+        c = table[(c ^ b) & 0xFF] ^ (c >> 8)
+    return c ^ 0xFFFFFFFF
+
+
+def _tfrecord(payload: bytes) -> bytes:
+    """One TFRecord frame with correct masked CRC-32C checksums (so only the payload is bad)."""
+    import struct
+
+    def masked(c):
+        return ((((c >> 15) | (c << 17)) & 0xFFFFFFFF) + 0xA282EAD8) & 0xFFFFFFFF
+
+    n = struct.pack("<Q", len(payload))
+    return n + struct.pack("<I", masked(_crc32c(n))) + payload + struct.pack("<I", masked(_crc32c(payload)))
+
+
+def test_corrupt_map_feature_is_rejected_by_every_reader_and_by_evaluate(tmp_path):
+    """#18 item 2: a Scenario whose map feature the official parser rejects (a truncated varint
+    inside `map_features`, frame CRCs intact) fails reading and evaluation, or is skipped."""
+    good, other = redmotion.synth.generate(2, seed=21)
+    bad_payload = other.to_bytes() + b"\x42\x03\xff\xff\xff"  # field 8 (map_features), broken
+    shard = tmp_path / "gt.tfrecord"
+    shard.write_bytes(_tfrecord(good.to_bytes()) + _tfrecord(bad_payload))
+    with pytest.raises(redmotion.RedmotionError, match=r"record 1 .*map_features"):
+        list(womd.read(shard))
+    it = womd.read(shard, skip_corrupt=True)
+    assert [s.scenario_id for s in it] == [good.scenario_id] and it.skipped == 1
+    sub = tmp_path / "cv.binproto"
+    submission.write_womd(sub, _cv_predictions([good, other]))
+    for allow in (False, True):
+        with pytest.raises(redmotion.RedmotionError, match="map_features"):
+            metrics.evaluate(shard, sub, allow_invalid=allow)
+    with pytest.raises(redmotion.RedmotionError, match="map_features"):
+        submission.validate(shard, sub)
