@@ -216,6 +216,12 @@ fn add_gt_checked(
 /// WOMD metrics of a submission file (`.binproto`/`.bin` or `.tar.gz`) against WOMD Scenario
 /// TFRecords (`scenario_paths`: files, directories or globs). Only the scenarios named in the
 /// submission are evaluated; one of them missing from the ground truth is an error.
+///
+/// The fast path: the ground truth is read with [`GtScenario::decode_record`], which skips map
+/// features and signal states unparsed, and the submission is not validated. For ground truth
+/// or submissions that may be damaged use [`evaluate_womd_validated`] (what `redmotion
+/// evaluate` and the Python `metrics.evaluate` do): its full decode rejects what the official
+/// parser rejects.
 pub fn evaluate_womd(
     scenario_paths: &[PathBuf],
     submission: &Path,
