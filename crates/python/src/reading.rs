@@ -4,9 +4,9 @@
 //! TFRecord shards go through `scene::parallel::OrderedDecoder` (records of one file decoded in
 //! parallel); AV2 folders are spread over threads here, one folder per item.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Mutex;
-use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
+use std::sync::mpsc::{Receiver, sync_channel};
 
 use pyo3::prelude::*;
 use scene::parallel::OrderedDecoder;
@@ -15,113 +15,56 @@ use scene::womd::tf_example::ExampleScene;
 use crate::errors::{PyResultExt, ToPyErr, invalid};
 use crate::scenario::{PyExample, PyScenario};
 
-/// Items decoded ahead per thread: enough to hide decoding behind Python's work, little memory.
+/// Folders read ahead per thread: enough to hide reading behind Python's work, little memory.
 const AHEAD: usize = 8;
 
-/// What a reader thread sends.
-enum Msg<T> {
-    Item(Result<T, PyErrText>),
-    /// The end of one shard, with the records it skipped.
-    EndOfShard {
-        skipped: usize,
-    },
-}
-
-/// An error crossing threads: the exception kind and its message.
-struct PyErrText {
-    os: bool,
-    text: String,
-}
-
-impl PyErrText {
-    fn of_scene(e: scene::SceneError) -> Self {
-        Self {
-            os: matches!(e, scene::SceneError::Io { .. }),
-            text: e.to_string(),
-        }
-    }
-
-    fn into_py(self) -> PyErr {
-        if self.os {
-            pyo3::exceptions::PyOSError::new_err(self.text)
-        } else {
-            invalid(self.text)
-        }
-    }
-}
-
-/// Reads one shard, sending each item; returns the number of skipped records, or `None` when
-/// the receiver is gone.
-type ShardFn<T> = fn(&Path, bool, &SyncSender<Msg<T>>) -> Option<usize>;
-
-fn av2_dir(path: &Path, _skip: bool, tx: &SyncSender<Msg<scene::Scenario>>) -> Option<usize> {
-    let item = av2::read_scenario_dir(path).map_err(|e| PyErrText {
-        os: false,
-        text: e.to_string(),
-    });
-    tx.send(Msg::Item(item)).ok()?;
-    Some(0)
-}
-
-/// The ordered, threaded stream over shards.
-struct Stream<T> {
-    receivers: Vec<Receiver<Msg<T>>>,
-    shards: usize,
-    next_shard: usize,
-    skipped: usize,
+/// AV2 scenario folders read on `threads` threads, handed out in folder order: thread w reads
+/// folders w, w + n, w + 2n, ... into its own bounded channel, and folder i is taken from
+/// channel i mod n.
+struct Av2Stream {
+    receivers: Vec<Receiver<Result<scene::Scenario, av2::Av2Error>>>,
+    folders: usize,
+    next: usize,
     failed: bool,
 }
 
-impl<T: Send + 'static> Stream<T> {
-    fn start(shards: Vec<PathBuf>, skip: bool, read: ShardFn<T>, threads: usize) -> Self {
-        let n = shards.len();
+impl Av2Stream {
+    fn start(folders: Vec<PathBuf>, threads: usize) -> Self {
+        let n = folders.len();
         let threads = threads.clamp(1, n.max(1));
-        let mut receivers = Vec::with_capacity(threads);
-        for w in 0..threads {
-            let (tx, rx) = sync_channel(AHEAD);
-            let mine: Vec<PathBuf> = shards.iter().skip(w).step_by(threads).cloned().collect();
-            std::thread::spawn(move || {
-                for shard in &mine {
-                    let Some(skipped) = read(shard, skip, &tx) else {
-                        return;
-                    };
-                    if tx.send(Msg::EndOfShard { skipped }).is_err() {
-                        return;
+        let receivers = (0..threads)
+            .map(|w| {
+                let (tx, rx) = sync_channel(AHEAD);
+                let mine: Vec<PathBuf> = folders.iter().skip(w).step_by(threads).cloned().collect();
+                std::thread::spawn(move || {
+                    for dir in &mine {
+                        if tx.send(av2::read_scenario_dir(dir)).is_err() {
+                            return;
+                        }
                     }
-                }
-            });
-            receivers.push(rx);
-        }
+                });
+                rx
+            })
+            .collect();
         Self {
             receivers,
-            shards: n,
-            next_shard: 0,
-            skipped: 0,
+            folders: n,
+            next: 0,
             failed: false,
         }
     }
 
-    /// The next item in shard order (blocking).
-    fn next(&mut self) -> Option<Result<T, PyErrText>> {
-        if self.failed {
+    /// The next scenario in folder order (blocking); nothing more after an error.
+    fn next(&mut self) -> Option<Result<scene::Scenario, av2::Av2Error>> {
+        if self.failed || self.next >= self.folders {
             return None;
         }
-        while self.next_shard < self.shards {
-            let rx = &self.receivers[self.next_shard % self.receivers.len()];
-            match rx.recv() {
-                Ok(Msg::Item(Ok(x))) => return Some(Ok(x)),
-                Ok(Msg::Item(Err(e))) => {
-                    self.failed = true;
-                    return Some(Err(e));
-                }
-                Ok(Msg::EndOfShard { skipped }) => {
-                    self.skipped += skipped;
-                    self.next_shard += 1;
-                }
-                Err(_) => return None,
-            }
-        }
-        None
+        let item = self.receivers[self.next % self.receivers.len()]
+            .recv()
+            .ok()?;
+        self.next += 1;
+        self.failed = item.is_err();
+        Some(item)
     }
 }
 
@@ -177,21 +120,21 @@ pub struct ScenarioIterator {
 /// Where a `ScenarioIterator`'s scenes come from.
 enum Source {
     Records(OrderedDecoder<scene::Scenario>),
-    Av2(Stream<scene::Scenario>),
+    Av2(Av2Stream),
 }
 
 impl Source {
-    fn next(&mut self) -> Option<Result<scene::Scenario, PyErrText>> {
+    fn next(&mut self) -> Option<PyResult<scene::Scenario>> {
         match self {
-            Source::Records(d) => d.next().map(|r| r.map_err(PyErrText::of_scene)),
-            Source::Av2(s) => s.next(),
+            Source::Records(d) => d.next().map(|r| r.py()),
+            Source::Av2(s) => s.next().map(|r| r.py()),
         }
     }
 
     fn skipped(&self) -> usize {
         match self {
             Source::Records(d) => d.skipped(),
-            Source::Av2(s) => s.skipped,
+            Source::Av2(_) => 0,
         }
     }
 }
@@ -206,7 +149,7 @@ impl ScenarioIterator {
         let item = py.detach(|| self.source.lock().map(|mut s| s.next()).map_err(|_| ()));
         match item.map_err(|_| invalid("reader state poisoned by an earlier panic"))? {
             Some(Ok(s)) => Ok(Some(PyScenario::new(s))),
-            Some(Err(e)) => Err(e.into_py()),
+            Some(Err(e)) => Err(e),
             None => Ok(None),
         }
     }
@@ -326,12 +269,7 @@ pub fn read_av2(
     threads: Option<usize>,
 ) -> PyResult<ScenarioIterator> {
     let dirs = select(list_av2_scenarios(paths)?, shard_index, num_shards)?;
-    let stream = Stream::start(
-        dirs.clone(),
-        false,
-        av2_dir,
-        threads.unwrap_or_else(self::threads),
-    );
+    let stream = Av2Stream::start(dirs.clone(), threads.unwrap_or_else(self::threads));
     Ok(ScenarioIterator {
         source: Mutex::new(Source::Av2(stream)),
         files: dirs,

@@ -113,14 +113,13 @@ pub fn write_dataset(
     let n_shards = n_scenarios.div_ceil(shard_size);
     // Generate a batch at a time so memory stays bounded while all cores are busy.
     let batch = shard_size.max(rayon::current_num_threads() * 4);
-    let timeline = format.timeline();
     let mut writer: Option<(usize, PathBuf, scene::womd::ScenarioWriter)> = None;
     let mut start = 0;
     while start < n_scenarios {
         let end = (start + batch).min(n_scenarios);
         let scenes: Vec<Scenario> = (start..end)
             .into_par_iter()
-            .map(|i| generate_scenario_on(config, seed, i as u64, timeline))
+            .map(|i| dataset_scenario(config, seed, i as u64, format))
             .collect::<Result<_, _>>()?;
         for (offset, scenario) in scenes.iter().enumerate() {
             let index = start + offset;
@@ -148,6 +147,7 @@ pub fn write_dataset(
                         source,
                     })?;
                 }
+                // Not reached: `dataset_scenario` refuses AV2 without the feature.
                 #[cfg(not(feature = "av2"))]
                 OutputFormat::Av2 => {
                     return Err(SynthError::Request(
@@ -156,12 +156,6 @@ pub fn write_dataset(
                 }
                 #[cfg(feature = "av2")]
                 OutputFormat::Av2 => {
-                    let scenario = &crate::av2_facts::as_av2_scenario(
-                        scenario.clone(),
-                        seed,
-                        index as u64,
-                        config.max_tracks_to_predict,
-                    )?;
                     let dir = av2::write_scenario_dir(out_dir, scenario).map_err(|source| {
                         SynthError::WriteAv2 {
                             dir: out_dir.to_path_buf(),
