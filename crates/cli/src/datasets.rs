@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use scene::Scenario;
+use scene::shard::{RecordFilter, Shard};
 use scene::tfrecord::RecordReader;
 
 /// The format of one input.
@@ -30,6 +31,8 @@ impl InputKind {
 pub struct Input {
     pub path: PathBuf,
     pub kind: InputKind,
+    /// The records of this input that the command's job shard reads (all without `--shard`).
+    pub records: RecordFilter,
 }
 
 fn is_av2_scenario_dir(dir: &Path) -> bool {
@@ -69,19 +72,55 @@ pub fn resolve(inputs: &[PathBuf]) -> Result<Vec<Input>> {
                 out.push(Input {
                     path: dir,
                     kind: InputKind::Av2,
+                    records: RecordFilter::ALL,
                 });
             }
             continue;
         }
         for path in scene::inputs::expand(std::slice::from_ref(input))? {
             let kind = tfrecord_kind(&path)?;
-            out.push(Input { path, kind });
+            out.push(Input {
+                path,
+                kind,
+                records: RecordFilter::ALL,
+            });
         }
     }
     if out.is_empty() {
         bail!("no inputs");
     }
     Ok(out)
+}
+
+/// The inputs of one job shard (see [`scene::shard`]): what [`resolve`] finds, split by
+/// `shard`. Says on stderr how much of the input the shard took.
+pub fn resolve_shard(inputs: &[PathBuf], shard: Shard) -> Result<Vec<Input>> {
+    let all = resolve(inputs)?;
+    if shard.is_whole() {
+        return Ok(all);
+    }
+    let mine: Vec<Input> = shard
+        .select(&all)
+        .into_iter()
+        // An AV2 folder is one record: a shard that does not keep record 0 skips the folder.
+        .filter(|(i, keep)| i.kind != InputKind::Av2 || keep.keeps(0))
+        .map(|(i, keep)| Input { records: keep, ..i })
+        .collect();
+    let by_records = mine.iter().any(|i| !i.records.is_all());
+    eprintln!(
+        "shard {shard}: {} of {} inputs{}",
+        mine.len(),
+        all.len(),
+        if by_records {
+            format!(
+                " (every {}th record: fewer inputs than shards)",
+                shard.count
+            )
+        } else {
+            String::new()
+        }
+    );
+    Ok(mine)
 }
 
 fn has_av2_subdirs(dir: &Path) -> bool {
@@ -103,8 +142,9 @@ pub fn for_each_scenario(
 ) -> Result<usize> {
     match input.kind {
         InputKind::WomdScenario => {
-            let mut reader =
-                scene::womd::ScenarioReader::open(&input.path)?.skip_corrupt(skip_corrupt);
+            let mut reader = scene::womd::ScenarioReader::open(&input.path)?
+                .only(input.records)
+                .skip_corrupt(skip_corrupt);
             for s in reader.by_ref() {
                 f(s?)?;
             }
@@ -112,7 +152,8 @@ pub fn for_each_scenario(
         }
         InputKind::WomdTfExample => {
             let mut skipped = 0;
-            for ex in scene::womd::tf_example::ExampleReader::open(&input.path)? {
+            for ex in scene::womd::tf_example::ExampleReader::open(&input.path)?.only(input.records)
+            {
                 match ex.and_then(|e| e.to_scenario()) {
                     Ok(s) => f(s)?,
                     // One bad record (framing intact) is skipped; broken framing ends the file.

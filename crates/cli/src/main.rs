@@ -6,6 +6,8 @@ mod datasets;
 mod output;
 mod predictors;
 mod progress;
+mod sharding;
+mod state;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -90,6 +92,12 @@ enum Command {
     /// Draw one scenario top-down (PNG or SVG): map, agents, past, ground-truth future and
     /// predicted modes coloured by confidence, with legend and scale bar.
     Render(commands::render::Args),
+    /// The report of a sharded `evaluate` or `eval` from its shards' `--state` files,
+    /// bit-identical to one process over all the data.
+    MergeMetrics(commands::merge_metrics::Args),
+    /// The upload of a sharded `predict`: WOMD shards packed into one .tar.gz (a member per
+    /// shard, one header), AV2 parquet shards concatenated.
+    MergeSubmission(commands::merge_submission::Args),
 }
 
 fn main() -> std::process::ExitCode {
@@ -142,6 +150,8 @@ fn run(command: Command) -> Result<()> {
         Command::Pretrain(args) => commands::pretrain::run(args),
         Command::Experiment(args) => commands::experiment::run(args),
         Command::Render(args) => commands::render::run(args),
+        Command::MergeMetrics(args) => commands::merge_metrics::run(args),
+        Command::MergeSubmission(args) => commands::merge_submission::run(args),
     }
 }
 

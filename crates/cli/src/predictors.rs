@@ -136,7 +136,10 @@ fn run_token_options(path: &Path) -> Result<Option<TokenOptions>> {
     Ok(Some(train::data::a_options(&cfg.data).tokens))
 }
 
-/// Calls `f` with chunks of at most `chunk` scenes of all `inputs`, streaming.
+/// Calls `f` with chunks of at most `chunk` scenes of all `inputs`, streaming. A chunk never
+/// spans two TFRecord files, so that a file's forecasts are computed in the same batches
+/// whichever job shard reads it (sharded and unsharded runs give the same numbers); AV2
+/// folders (one scene each) are chunked together.
 pub fn for_each_chunk(
     inputs: &[Input],
     chunk: usize,
@@ -153,6 +156,10 @@ pub fn for_each_chunk(
             Ok(())
         })
         .with_context(|| format!("reading {}", input.path.display()))?;
+        if input.kind != crate::datasets::InputKind::Av2 && !buf.is_empty() {
+            f(&buf)?;
+            buf.clear();
+        }
     }
     if !buf.is_empty() {
         f(&buf)?;
@@ -167,7 +174,7 @@ pub fn count_scenes(inputs: &[Input]) -> Result<u64> {
         match input.kind {
             crate::datasets::InputKind::Av2 => n += 1,
             _ => {
-                for r in scene::tfrecord::RecordReader::open(&input.path)? {
+                for r in scene::tfrecord::RecordReader::open(&input.path)?.only(input.records) {
                     r?;
                     n += 1;
                 }

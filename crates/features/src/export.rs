@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use scene::shard::Shard;
 use scene::tfrecord::RecordReader;
 
 use crate::a::sample::{AOptions, a_samples};
@@ -33,14 +34,25 @@ pub struct ExportSummary {
 /// With `augment_seed` the RBT view B tensors (`env_pos_b`, `env_pos_b_padded`, `rbt_angle_deg`,
 /// `rbt_shift_xy`) are added, drawn deterministically per (seed, scenario, sample).
 pub fn write_features_a(input: &Path, out_dir: &Path, options: &AOptions) -> Result<ExportSummary> {
-    let shards = scene::inputs::expand(&[input])?;
+    write_features_a_shard(input, out_dir, options, Shard::WHOLE)
+}
+
+/// [`write_features_a`] of one job shard's part of `input` (see [`scene::shard`]): the shards
+/// of a job together write exactly the files of one unsharded export.
+pub fn write_features_a_shard(
+    input: &Path,
+    out_dir: &Path,
+    options: &AOptions,
+    job_shard: Shard,
+) -> Result<ExportSummary> {
+    let shards = job_shard.select(&scene::inputs::expand(&[input])?);
     let mut summary = ExportSummary {
         shards: shards.len(),
         ..Default::default()
     };
-    for shard in &shards {
+    for (shard, filter) in &shards {
         let mut kind = None;
-        for rec in RecordReader::open(shard)? {
+        for rec in RecordReader::open(shard)?.only(*filter) {
             let rec = rec?;
             let k = match kind {
                 Some(k) => k,
@@ -105,15 +117,26 @@ pub fn write_features_b(
     pack: &PackOptions,
     pre: &PreprocessOptions,
 ) -> Result<ExportSummary> {
-    let shards = scene::inputs::expand(&[input])?;
+    write_features_b_shard(input, out_dir, pack, pre, Shard::WHOLE)
+}
+
+/// [`write_features_b`] of one job shard's part of `input` (see [`scene::shard`]).
+pub fn write_features_b_shard(
+    input: &Path,
+    out_dir: &Path,
+    pack: &PackOptions,
+    pre: &PreprocessOptions,
+    job_shard: Shard,
+) -> Result<ExportSummary> {
+    let shards = job_shard.select(&scene::inputs::expand(&[input])?);
     let mut summary = ExportSummary {
         shards: shards.len(),
         ..Default::default()
     };
     std::fs::create_dir_all(out_dir).map_err(|e| FeatureError::io(out_dir, e))?;
-    for shard in &shards {
+    for (shard, filter) in &shards {
         let mut kind = None;
-        for rec in RecordReader::open(shard)? {
+        for rec in RecordReader::open(shard)?.only(*filter) {
             let rec = rec?;
             let k = match kind {
                 Some(k) => k,

@@ -18,7 +18,7 @@ pub const AV2_MISS_THRESHOLD_M: f64 = 2.0;
 pub const AV2_KS: [usize; 2] = [1, 6];
 
 /// Metrics of one focal agent for one k.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Av2TopK {
     pub k: usize,
     /// Row indices (within the scenario's modes) of the top k, most probable first.
@@ -39,7 +39,7 @@ pub struct Av2TopK {
 }
 
 /// Per-mode values and per-k metrics of one focal agent.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Av2ScenarioMetrics {
     pub scenario_id: String,
     pub focal_track_id: String,
@@ -183,8 +183,11 @@ pub struct Av2Report {
 }
 
 impl Av2Report {
-    /// Means over the scenarios (all zero for an empty list).
-    pub fn from_scenarios(per_scenario: Vec<Av2ScenarioMetrics>) -> Self {
+    /// Means over the scenarios (all zero for an empty list). The scenarios are put in
+    /// scenario-id order first, so that the means do not depend on the order they were
+    /// computed in (threads, shards): a merged evaluation is bit-identical to a single one.
+    pub fn from_scenarios(mut per_scenario: Vec<Av2ScenarioMetrics>) -> Self {
+        per_scenario.sort_by(|a, b| a.scenario_id.cmp(&b.scenario_id));
         let mut mean: BTreeMap<String, f64> = BTreeMap::new();
         for s in &per_scenario {
             for (k, v) in s.named_values() {

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use scene::Scenario;
+use scene::shard::{RecordFilter, Shard};
 
 use crate::av2_metrics::{Av2Report, Av2ScenarioMetrics};
 use crate::config::MotionMetricsConfig;
@@ -16,7 +17,7 @@ use crate::prediction::ScenarioPrediction;
 use crate::report::WomdReport;
 use crate::submission::av2_parquet::{Av2SubmissionRow, read_av2_submission};
 use crate::submission::womd_file::{predictions_from_submission, read_submission};
-use crate::validate::{ScenarioRequirements, ValidationReport, validate};
+use crate::validate::{ScenarioRequirements, ValidationReport, validate, validate_shard};
 use crate::womd::WomdAccumulator;
 
 /// Scenarios evaluated together by the thread pool while a shard is being read: large enough to
@@ -109,14 +110,15 @@ pub fn evaluate_predictions(
     Ok(WomdReport::from_accumulator(&acc))
 }
 
-/// Opens one shard as a stream of decoded items.
-type OpenShard<'a, I> = dyn Fn(&Path) -> Result<Box<dyn Iterator<Item = Result<I>>>> + Sync + 'a;
+/// Opens one file as a stream of the decoded items its record filter keeps.
+type OpenShard<'a, I> =
+    dyn Fn(&Path, RecordFilter) -> Result<Box<dyn Iterator<Item = Result<I>>>> + Sync + 'a;
 
 /// Streams the items of all shards through `f` with bounded memory: shards in parallel, and
 /// within a shard batches of items in parallel. Returns every scenario id seen.
 #[allow(clippy::too_many_arguments)]
 fn stream_shards<I: Send + Sync, T: Send>(
-    shards: &[PathBuf],
+    shards: &[(PathBuf, RecordFilter)],
     open: &OpenShard<'_, I>,
     id_of: fn(&I) -> &str,
     wanted: &(dyn Fn(&str) -> bool + Sync),
@@ -126,7 +128,7 @@ fn stream_shards<I: Send + Sync, T: Send>(
 ) -> Result<(T, Vec<String>)> {
     let parts: Vec<(T, Vec<String>)> = shards
         .par_iter()
-        .map(|shard| -> Result<(T, Vec<String>)> {
+        .map(|(shard, filter)| -> Result<(T, Vec<String>)> {
             let mut acc = identity();
             let mut seen = Vec::new();
             let mut batch: Vec<I> = Vec::with_capacity(SCENARIO_BATCH);
@@ -142,7 +144,7 @@ fn stream_shards<I: Send + Sync, T: Send>(
                 batch.clear();
                 Ok(())
             };
-            for item in open(shard)? {
+            for item in open(shard, *filter)? {
                 let item = item?;
                 seen.push(id_of(&item).to_string());
                 if wanted(id_of(&item)) {
@@ -166,14 +168,20 @@ fn stream_shards<I: Send + Sync, T: Send>(
 }
 
 /// Full scene-model scenarios of a WOMD shard.
-fn open_scenarios(path: &Path) -> Result<Box<dyn Iterator<Item = Result<Scenario>>>> {
-    let reader = scene::womd::ScenarioReader::open(path)?;
+fn open_scenarios(
+    path: &Path,
+    filter: RecordFilter,
+) -> Result<Box<dyn Iterator<Item = Result<Scenario>>>> {
+    let reader = scene::womd::ScenarioReader::open(path)?.only(filter);
     Ok(Box::new(reader.map(|r| r.map_err(MetricsError::from))))
 }
 
 /// Only the metric-relevant ground truth of a WOMD shard (map features are skipped unparsed).
-fn open_ground_truth(path: &Path) -> Result<Box<dyn Iterator<Item = Result<GtScenario>>>> {
-    let reader = scene::tfrecord::RecordReader::open(path)?;
+fn open_ground_truth(
+    path: &Path,
+    filter: RecordFilter,
+) -> Result<Box<dyn Iterator<Item = Result<GtScenario>>>> {
+    let reader = scene::tfrecord::RecordReader::open(path)?.only(filter);
     let path = path.to_path_buf();
     Ok(Box::new(reader.map(move |r| {
         let record = r?;
@@ -227,13 +235,26 @@ pub fn evaluate_womd(
     submission: &Path,
     config: &MotionMetricsConfig,
 ) -> Result<WomdReport> {
+    let part = evaluate_womd_shard(scenario_paths, submission, config, Shard::WHOLE)?;
+    WomdPartial::merge_all(vec![part])
+}
+
+/// [`evaluate_womd`] on one shard of the ground truth (see [`scene::shard`]): the partial
+/// state that [`WomdPartial::merge_all`] turns into the report of the whole, bit-identical to
+/// [`evaluate_womd`] over all of it.
+pub fn evaluate_womd_shard(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+    shard: Shard,
+) -> Result<WomdPartial> {
     config.validate()?;
     let loaded = read_submission(submission)?;
     let predictions = predictions_from_submission(&loaded.submission)?;
     let by_id = index_predictions(&predictions)?;
-    let shards = scene::inputs::expand(scenario_paths)?;
-    let (acc, seen) = stream_shards(
-        &shards,
+    let files = shard.select(&scene::inputs::expand(scenario_paths)?);
+    let (accumulator, seen) = stream_shards(
+        &files,
         &open_ground_truth,
         |g: &GtScenario| g.scenario_id.as_str(),
         &|id| by_id.contains_key(id),
@@ -242,8 +263,77 @@ pub fn evaluate_womd(
         &|a, b| a.merge(&b),
     )?;
     let seen: HashSet<String> = seen.into_iter().collect();
-    not_found(&predictions, &seen)?;
-    Ok(WomdReport::from_accumulator(&acc))
+    let (mut evaluated, mut unmatched): (Vec<String>, Vec<String>) = predictions
+        .iter()
+        .map(|p| p.scenario_id.clone())
+        .partition(|id| seen.contains(id));
+    evaluated.sort();
+    unmatched.sort();
+    Ok(WomdPartial {
+        shard,
+        accumulator,
+        evaluated,
+        unmatched,
+    })
+}
+
+/// What one shard of a WOMD evaluation found: every match and value (not averages), and which
+/// scenarios of the submission it did and did not find in its part of the ground truth.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct WomdPartial {
+    pub shard: Shard,
+    pub accumulator: WomdAccumulator,
+    /// Scenarios of the submission evaluated here (sorted).
+    pub evaluated: Vec<String>,
+    /// Scenarios of the submission not in this shard's ground truth (sorted).
+    pub unmatched: Vec<String>,
+}
+
+impl WomdPartial {
+    /// The report of the union of `parts` (in any order): exactly the report of one evaluation
+    /// over the same data. Fails as that evaluation would when a scenario of a submission is in
+    /// no part's ground truth, and when parts disagree on the metrics config or evaluated a
+    /// scenario twice.
+    pub fn merge_all(parts: Vec<WomdPartial>) -> Result<WomdReport> {
+        let mut parts = parts.into_iter();
+        let first = parts
+            .next()
+            .ok_or_else(|| MetricsError::invalid("no partial evaluation to merge"))?;
+        let mut acc = first.accumulator;
+        let mut evaluated: HashSet<String> = first.evaluated.into_iter().collect();
+        let mut unmatched = first.unmatched;
+        for p in parts {
+            if !acc.can_merge(&p.accumulator) {
+                return Err(MetricsError::invalid(format!(
+                    "shard {} was evaluated with another metrics config",
+                    p.shard
+                )));
+            }
+            acc.merge(&p.accumulator);
+            for id in p.evaluated {
+                if !evaluated.insert(id.clone()) {
+                    return Err(MetricsError::Prediction {
+                        scenario_id: id,
+                        object_id: None,
+                        what: format!(
+                            "evaluated by two shards (shard {} among them): the shards overlap",
+                            p.shard
+                        ),
+                    });
+                }
+            }
+            unmatched.extend(p.unmatched);
+        }
+        unmatched.sort();
+        if let Some(id) = unmatched.into_iter().find(|id| !evaluated.contains(id)) {
+            return Err(MetricsError::Prediction {
+                scenario_id: id,
+                object_id: None,
+                what: "scenario of the predictions is not in the ground truth".into(),
+            });
+        }
+        Ok(WomdReport::from_accumulator(&acc))
+    }
 }
 
 /// A WOMD evaluation with the validator's findings.
@@ -264,7 +354,28 @@ pub fn evaluate_womd_validated(
     config: &MotionMetricsConfig,
     allow_invalid: bool,
 ) -> Result<ValidatedEvaluation> {
-    let validation = validate_submission(scenario_paths, submission, config)?;
+    let (part, validation) = evaluate_womd_validated_shard(
+        scenario_paths,
+        submission,
+        config,
+        allow_invalid,
+        Shard::WHOLE,
+    )?;
+    let report = WomdPartial::merge_all(vec![part])?;
+    Ok(ValidatedEvaluation { report, validation })
+}
+
+/// [`evaluate_womd_validated`] on one shard of the ground truth: the validator checks the
+/// submission's scenarios in the shard ([`validate_submission_shard`]), then the shard is
+/// evaluated ([`evaluate_womd_shard`]).
+pub fn evaluate_womd_validated_shard(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+    allow_invalid: bool,
+    shard: Shard,
+) -> Result<(WomdPartial, ValidationReport)> {
+    let validation = validate_submission_shard(scenario_paths, submission, config, shard)?;
     if !allow_invalid && validation.prediction_errors().next().is_some() {
         let mut refused = validation;
         refused.problems.retain(|p| !p.kind.is_header());
@@ -272,8 +383,8 @@ pub fn evaluate_womd_validated(
             report: Box::new(refused),
         });
     }
-    let report = evaluate_womd(scenario_paths, submission, config)?;
-    Ok(ValidatedEvaluation { report, validation })
+    let part = evaluate_womd_shard(scenario_paths, submission, config, shard)?;
+    Ok((part, validation))
 }
 
 /// Validates a submission file against WOMD Scenario TFRecords (files, directories or globs).
@@ -284,11 +395,22 @@ pub fn validate_submission(
     submission: &Path,
     config: &MotionMetricsConfig,
 ) -> Result<ValidationReport> {
+    validate_submission_shard(scenario_paths, submission, config, Shard::WHOLE)
+}
+
+/// [`validate_submission`] against one shard of the ground truth (see
+/// [`crate::validate::validate_shard`] for what it can and cannot check).
+pub fn validate_submission_shard(
+    scenario_paths: &[PathBuf],
+    submission: &Path,
+    config: &MotionMetricsConfig,
+    shard: Shard,
+) -> Result<ValidationReport> {
     config.validate()?;
     let loaded = read_submission(submission)?;
-    let shards = scene::inputs::expand(scenario_paths)?;
+    let files = shard.select(&scene::inputs::expand(scenario_paths)?);
     let (requirements, _) = stream_shards(
-        &shards,
+        &files,
         &open_scenarios,
         |s: &Scenario| s.id.as_str(),
         &|_| true,
@@ -299,7 +421,12 @@ pub fn validate_submission(
         },
         &|a, mut b| a.append(&mut b),
     )?;
-    Ok(validate(
+    let check = if shard.is_whole() {
+        validate
+    } else {
+        validate_shard
+    };
+    Ok(check(
         config,
         &requirements,
         &loaded.submission,
@@ -409,12 +536,97 @@ pub fn evaluate_av2_predictions(
 /// AV2 metrics of a submission parquet against scenario folders (each holding
 /// `scenario_<id>.parquet`). Every scenario of the submission must be among the folders.
 pub fn evaluate_av2(scenario_dirs: &[PathBuf], submission_parquet: &Path) -> Result<Av2Report> {
+    let part = evaluate_av2_shard(scenario_dirs, submission_parquet, Shard::WHOLE)?;
+    Av2Partial::merge_all(vec![part])
+}
+
+/// [`evaluate_av2`] on one shard of the scenario folders: the per-scenario rows that
+/// [`Av2Partial::merge_all`] turns into the report of the whole, bit-identical to
+/// [`evaluate_av2`] over all of them.
+pub fn evaluate_av2_shard(
+    scenario_dirs: &[PathBuf],
+    submission_parquet: &Path,
+    shard: Shard,
+) -> Result<Av2Partial> {
     let rows = read_av2_submission(submission_parquet)?;
+    let dirs: Vec<PathBuf> = shard
+        .select(scenario_dirs)
+        .into_iter()
+        .filter(|(_, keep)| keep.keeps(0))
+        .map(|(d, _)| d)
+        .collect();
     let wanted: HashSet<&str> = rows.iter().map(|r| r.scenario_id.as_str()).collect();
-    let scenarios: Vec<Scenario> = scenario_dirs
+    let scenarios: Vec<Scenario> = dirs
         .par_iter()
         .map(|d| av2::read_scenario_dir(d).map_err(MetricsError::from))
         .filter(|s| s.as_ref().map_or(true, |s| wanted.contains(s.id.as_str())))
         .collect::<Result<_>>()?;
-    evaluate_av2_predictions(&scenarios, &rows)
+    let here: HashSet<&str> = scenarios.iter().map(|s| s.id.as_str()).collect();
+    let (mut evaluated, mut unmatched): (Vec<String>, Vec<String>) = wanted
+        .iter()
+        .map(|id| id.to_string())
+        .partition(|id| here.contains(id.as_str()));
+    evaluated.sort();
+    unmatched.sort();
+    let mine: Vec<Av2SubmissionRow> = rows
+        .into_iter()
+        .filter(|r| here.contains(r.scenario_id.as_str()))
+        .collect();
+    let report = evaluate_av2_predictions(&scenarios, &mine)?;
+    Ok(Av2Partial {
+        shard,
+        per_scenario: report.per_scenario,
+        evaluated,
+        unmatched,
+    })
+}
+
+/// What one shard of an AV2 evaluation found: its per-scenario rows, and which scenarios of
+/// the submission it did and did not find among its folders.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Av2Partial {
+    pub shard: Shard,
+    pub per_scenario: Vec<Av2ScenarioMetrics>,
+    /// Scenarios of the submission evaluated here (sorted).
+    pub evaluated: Vec<String>,
+    /// Scenarios of the submission not among this shard's folders (sorted).
+    pub unmatched: Vec<String>,
+}
+
+impl Av2Partial {
+    /// The report of the union of `parts` (in any order), bit-identical to one evaluation over
+    /// the same folders; fails as it would when a scenario of the submission is in no part.
+    pub fn merge_all(parts: Vec<Av2Partial>) -> Result<Av2Report> {
+        if parts.is_empty() {
+            return Err(MetricsError::invalid("no partial evaluation to merge"));
+        }
+        let mut evaluated = HashSet::new();
+        let mut unmatched = Vec::new();
+        let mut rows = Vec::new();
+        for p in parts {
+            for id in p.evaluated {
+                if !evaluated.insert(id.clone()) {
+                    return Err(MetricsError::Prediction {
+                        scenario_id: id,
+                        object_id: None,
+                        what: format!(
+                            "evaluated by two shards (shard {} among them): the shards overlap",
+                            p.shard
+                        ),
+                    });
+                }
+            }
+            unmatched.extend(p.unmatched);
+            rows.extend(p.per_scenario);
+        }
+        unmatched.sort();
+        if let Some(id) = unmatched.into_iter().find(|id| !evaluated.contains(id)) {
+            return Err(MetricsError::Prediction {
+                scenario_id: id,
+                object_id: None,
+                what: "scenario of the submission is not in the ground truth".into(),
+            });
+        }
+        Ok(Av2Report::from_scenarios(rows))
+    }
 }

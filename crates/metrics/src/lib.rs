@@ -33,8 +33,10 @@ pub mod womd;
 pub use config::{MotionMetricsConfig, StepConfig};
 pub use error::{MetricsError, Result};
 pub use evaluate::{
-    ValidatedEvaluation, evaluate_av2, evaluate_av2_predictions, evaluate_predictions,
-    evaluate_womd, evaluate_womd_validated, validate_submission,
+    Av2Partial, ValidatedEvaluation, WomdPartial, evaluate_av2, evaluate_av2_predictions,
+    evaluate_av2_shard, evaluate_predictions, evaluate_womd, evaluate_womd_shard,
+    evaluate_womd_validated, evaluate_womd_validated_shard, validate_submission,
+    validate_submission_shard,
 };
 pub use prediction::{AgentTrajectory, JointMode, PredictionGroup, ScenarioPrediction};
 pub use report::WomdReport;

@@ -257,6 +257,9 @@ pub struct ValidationReport {
     pub problems: Vec<Problem>,
     pub scenarios_in_submission: usize,
     pub objects_in_submission: usize,
+    /// Scenarios of the submission left to other shards: a validation of one shard of the
+    /// ground truth ([`validate_shard`]) checks only the submission's scenarios in that shard.
+    pub outside_shard: usize,
 }
 
 impl ValidationReport {
@@ -299,11 +302,18 @@ impl ValidationReport {
         let mut out: String = self.problems.iter().map(|p| format!("{p}\n")).collect();
         out.push_str(&format!(
             "{} scenarios, {} objects checked: {} error(s), {} warning(s)\n",
-            self.scenarios_in_submission,
+            self.scenarios_in_submission - self.outside_shard,
             self.objects_in_submission,
             self.error_count(),
             self.warnings().count()
         ));
+        if self.outside_shard > 0 {
+            out.push_str(&format!(
+                "{} scenarios of the submission are in other shards of the ground truth (checked \
+                 there); a scenario in no shard is found by `merge-metrics` or an unsharded run\n",
+                self.outside_shard
+            ));
+        }
         out
     }
 
@@ -644,6 +654,56 @@ pub fn validate(
     submission: &MotionChallengeSubmission,
     shards_with_other_header: &[String],
 ) -> ValidationReport {
+    validate_scoped(
+        config,
+        requirements,
+        submission,
+        shards_with_other_header,
+        true,
+    )
+}
+
+/// [`validate`] against one shard of the ground truth (`requirements` of that shard only):
+/// the header and the submission's scenarios in the shard are checked; scenarios of the
+/// submission outside it are counted in [`ValidationReport::outside_shard`], not reported as
+/// unknown (another shard holds them, or none: only the union of the shards can tell).
+pub fn validate_shard(
+    config: &MotionMetricsConfig,
+    requirements: &[ScenarioRequirements],
+    submission: &MotionChallengeSubmission,
+    shards_with_other_header: &[String],
+) -> ValidationReport {
+    validate_scoped(
+        config,
+        requirements,
+        submission,
+        shards_with_other_header,
+        false,
+    )
+}
+
+/// The checks of [`validate`] that need no ground truth: the header, scenario ids, and every
+/// prediction's objects, trajectories, points and confidences (what `merge-submission` checks
+/// of each shard before packing them).
+pub fn validate_without_ground_truth(
+    config: &MotionMetricsConfig,
+    submission: &MotionChallengeSubmission,
+    shards_with_other_header: &[String],
+) -> ValidationReport {
+    let mut report = validate_scoped(config, &[], submission, shards_with_other_header, true);
+    report
+        .problems
+        .retain(|p| !matches!(p.kind, ProblemKind::UnknownScenario));
+    report
+}
+
+fn validate_scoped(
+    config: &MotionMetricsConfig,
+    requirements: &[ScenarioRequirements],
+    submission: &MotionChallengeSubmission,
+    shards_with_other_header: &[String],
+    whole_ground_truth: bool,
+) -> ValidationReport {
     let mut report = ValidationReport::default();
     let submission_type = check_header(&mut report, submission);
     for shard in shards_with_other_header {
@@ -673,13 +733,17 @@ pub fn validate(
         }
         let req = by_id.get(sid).copied();
         if req.is_none() {
+            if !whole_ground_truth {
+                report.outside_shard += 1;
+                continue;
+            }
             report.push(Some(sid), None, ProblemKind::UnknownScenario);
         }
         check_scenario(&mut report, config, submission_type, entry, sid, req);
     }
     report.scenarios_in_submission = entries_per_id.len();
     for (sid, n) in &entries_per_id {
-        if *n > 1 {
+        if *n > 1 && (whole_ground_truth || by_id.contains_key(sid)) {
             report.push(
                 Some(sid),
                 None,

@@ -393,30 +393,42 @@ pub fn measure_group(
     })
 }
 
-/// Sum and count of a mean metric.
-#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+/// The values of a mean metric. They are kept, not summed as they come, so that the mean does
+/// not depend on the order they were added in: [`MeanAccumulator::mean`] sums them sorted by
+/// value. Threads, shards and merge order therefore never change a digit, and a merged
+/// evaluation is bit-identical to a single-process one.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct MeanAccumulator {
-    pub sum: f64,
-    pub count: u64,
+    pub values: Vec<f64>,
 }
 
 impl MeanAccumulator {
     pub fn add(&mut self, v: f64) {
-        self.sum += v;
-        self.count += 1;
+        self.values.push(v);
     }
 
     pub fn merge(&mut self, o: &MeanAccumulator) {
-        self.sum += o.sum;
-        self.count += o.count;
+        self.values.extend_from_slice(&o.values);
+    }
+
+    pub fn count(&self) -> usize {
+        self.values.len()
+    }
+
+    /// The sum in ascending order of value (`f64::total_cmp`, so NaN and infinities give the
+    /// IEEE result, as the official op's running sum does).
+    pub fn sum(&self) -> f64 {
+        let mut sorted = self.values.clone();
+        sorted.sort_unstable_by(f64::total_cmp);
+        sorted.iter().sum()
     }
 
     /// The mean; 0 over zero measurements, as in the official code.
     pub fn mean(&self) -> f64 {
-        if self.count == 0 {
+        if self.values.is_empty() {
             0.0
         } else {
-            self.sum / self.count as f64
+            self.sum() / self.values.len() as f64
         }
     }
 }

@@ -85,18 +85,74 @@ impl Evaluation {
     }
 }
 
+/// Everything an [`Evaluator`] has measured: every match and value (not averages), so that
+/// the states of several processes (the shards of a cluster job) merge into exactly the
+/// evaluation of one process over all their scenes ([`EvaluationState::merge`]).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EvaluationState {
+    womd: WomdAccumulator,
+    av2: Vec<Av2ScenarioMetrics>,
+    /// `Some(true)` once AV2 scenes were added, `Some(false)` for WOMD scenes.
+    kind: Option<bool>,
+    scenes: usize,
+}
+
+impl EvaluationState {
+    /// Nothing measured yet.
+    pub fn new(config: &MotionMetricsConfig) -> Self {
+        Self {
+            womd: WomdAccumulator::new(config.clone()),
+            av2: Vec::new(),
+            kind: None,
+            scenes: 0,
+        }
+    }
+
+    /// Scenes measured.
+    pub fn scenes(&self) -> usize {
+        self.scenes
+    }
+
+    /// Adds the measurements of `other` (another shard's). Fails when the two measured
+    /// different datasets (WOMD and AV2) or used different metrics configs.
+    pub fn merge(&mut self, other: &EvaluationState) -> Result<()> {
+        let incompatible = |what: &str| crate::PredictError::Predictor {
+            predictor: "-".into(),
+            what: format!("cannot merge evaluations: {what}"),
+        };
+        match (self.kind, other.kind) {
+            (Some(a), Some(b)) if a != b => return Err(incompatible("WOMD and AV2 scenes")),
+            _ => {}
+        }
+        if !self.womd.can_merge(&other.womd) {
+            return Err(incompatible("different metrics configs"));
+        }
+        self.kind = self.kind.or(other.kind);
+        self.womd.merge(&other.womd);
+        self.av2.extend_from_slice(&other.av2);
+        self.scenes += other.scenes;
+        Ok(())
+    }
+
+    /// The metrics of everything measured.
+    pub fn finish(&self) -> Evaluation {
+        if self.kind == Some(true) {
+            Evaluation::Av2(Av2Report::from_scenarios(self.av2.clone()))
+        } else {
+            Evaluation::Womd(WomdReport::from_accumulator(&self.womd))
+        }
+    }
+}
+
 /// Streaming evaluation of one predictor.
 ///
 /// The kind of metrics is fixed by the first chunk: AV2 metrics when its scenes are AV2 scenes,
 /// WOMD metrics otherwise; a later chunk of the other kind is an error.
 pub struct Evaluator {
     config: MotionMetricsConfig,
-    womd: WomdAccumulator,
-    av2: Vec<Av2ScenarioMetrics>,
-    kind: Option<bool>,
+    state: EvaluationState,
     keep_forecasts: bool,
     forecasts: Vec<SceneForecast>,
-    scenes: usize,
 }
 
 impl Evaluator {
@@ -105,12 +161,9 @@ impl Evaluator {
         config.validate()?;
         Ok(Self {
             config: config.clone(),
-            womd: WomdAccumulator::new(config.clone()),
-            av2: Vec::new(),
-            kind: None,
+            state: EvaluationState::new(config),
             keep_forecasts,
             forecasts: Vec::new(),
-            scenes: 0,
         })
     }
 
@@ -131,7 +184,7 @@ impl Evaluator {
             return Ok(());
         }
         let is_av2 = scenes.iter().all(|s| s.av2.is_some());
-        let kind = *self.kind.get_or_insert(is_av2);
+        let kind = *self.state.kind.get_or_insert(is_av2);
         if kind != is_av2 {
             return Err(crate::PredictError::Scene {
                 scenario_id: scenes[0].id.clone(),
@@ -150,14 +203,16 @@ impl Evaluator {
                 rows.extend(f.to_av2_rows(s, 60)?);
             }
             let r = metrics::evaluate::evaluate_av2_predictions(scenes, &rows)?;
-            self.av2.extend(r.per_scenario);
+            self.state.av2.extend(r.per_scenario);
         } else {
             for (s, f) in scenes.iter().zip(&forecasts) {
                 let p = f.to_womd(&self.config)?;
-                self.womd.add_scenario(&GtScenario::from_scene(s), &p)?;
+                self.state
+                    .womd
+                    .add_scenario(&GtScenario::from_scene(s), &p)?;
             }
         }
-        self.scenes += scenes.len();
+        self.state.scenes += scenes.len();
         if self.keep_forecasts {
             self.forecasts.extend(forecasts);
         }
@@ -166,7 +221,7 @@ impl Evaluator {
 
     /// Scenes added so far.
     pub fn scenes(&self) -> usize {
-        self.scenes
+        self.state.scenes
     }
 
     /// The forecasts kept so far (empty unless `keep_forecasts`).
@@ -174,13 +229,14 @@ impl Evaluator {
         &self.forecasts
     }
 
+    /// Everything measured so far, for merging with other processes' evaluations.
+    pub fn state(&self) -> &EvaluationState {
+        &self.state
+    }
+
     /// The metrics of everything added.
     pub fn finish(&self) -> Evaluation {
-        if self.kind == Some(true) {
-            Evaluation::Av2(Av2Report::from_scenarios(self.av2.clone()))
-        } else {
-            Evaluation::Womd(WomdReport::from_accumulator(&self.womd))
-        }
+        self.state.finish()
     }
 }
 

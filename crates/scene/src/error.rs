@@ -71,6 +71,8 @@ pub enum SceneError {
     BadFile { path: PathBuf, what: String },
     #[error("no input files match {pattern}")]
     NoInputs { pattern: String },
+    #[error("shard: {what}")]
+    Shard { what: String },
 }
 
 impl SceneError {

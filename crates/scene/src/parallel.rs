@@ -13,6 +13,7 @@ use std::sync::mpsc::{Receiver, sync_channel};
 use rayon::prelude::*;
 
 use crate::error::{Result, SceneError};
+use crate::shard::RecordFilter;
 use crate::tfrecord::{Record, RecordReader};
 
 /// Decodes one record of the file at the given path.
@@ -33,6 +34,18 @@ impl<T: Send + 'static> OrderedDecoder<T> {
     /// stream, as it ends the file for the sequential readers.
     pub fn start(
         shards: Vec<PathBuf>,
+        skip_corrupt: bool,
+        threads: usize,
+        decode: DecodeRecord<T>,
+    ) -> Result<Self> {
+        let all = shards.into_iter().map(|p| (p, RecordFilter::ALL)).collect();
+        Self::start_filtered(all, skip_corrupt, threads, decode)
+    }
+
+    /// [`OrderedDecoder::start`] on the records each filter keeps (a job shard's part of its
+    /// files: [`crate::shard::Shard::select`]).
+    pub fn start_filtered(
+        shards: Vec<(PathBuf, RecordFilter)>,
         skip_corrupt: bool,
         threads: usize,
         decode: DecodeRecord<T>,
@@ -111,13 +124,13 @@ struct RawBatch {
 
 /// The reading stage: the records of every shard in order, in batches of `batch`.
 fn read_batches(
-    shards: &[PathBuf],
+    shards: &[(PathBuf, RecordFilter)],
     skip_corrupt: bool,
     batch: usize,
     skipped: &AtomicUsize,
     out: &std::sync::mpsc::SyncSender<RawBatch>,
 ) {
-    for shard in shards {
+    for (shard, filter) in shards {
         let mut raw = RawBatch {
             path: shard.clone(),
             records: Vec::with_capacity(batch),
@@ -125,7 +138,7 @@ fn read_batches(
         };
         match RecordReader::open(shard) {
             Ok(records) => {
-                for rec in records {
+                for rec in records.only(*filter) {
                     match rec {
                         Ok(r) => raw.records.push(r),
                         Err(e) if skip_corrupt && e.is_skippable_record() => {

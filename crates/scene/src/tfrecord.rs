@@ -9,6 +9,7 @@ use std::io::{BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use crate::error::{Result, SceneError};
+use crate::shard::RecordFilter;
 
 /// Records larger than this are rejected as corrupt rather than allocated (a WOMD scenario is
 /// about 1 MB; a garbage length field could otherwise ask for exabytes).
@@ -41,6 +42,9 @@ pub struct RecordReader<R: Read = BufReader<File>> {
     done: bool,
     /// Reuse of the record buffer is left to the caller; we hand out owned data.
     empty_ok: bool,
+    /// The records handed out; the others are stepped over (their length CRC checked, their
+    /// data neither kept nor checked: another shard owns them).
+    keep: RecordFilter,
 }
 
 impl RecordReader<BufReader<File>> {
@@ -63,7 +67,15 @@ impl<R: Read> RecordReader<R> {
             index: 0,
             done: false,
             empty_ok: false,
+            keep: RecordFilter::ALL,
         }
+    }
+
+    /// Hand out only the records `filter` keeps (a shard's part of a file, see
+    /// [`crate::shard`]); indices and offsets stay those of the whole file.
+    pub fn only(mut self, filter: RecordFilter) -> Self {
+        self.keep = filter;
+        self
     }
 
     /// Accept a file with no records at all (default: error).
@@ -99,7 +111,8 @@ impl<R: Read> RecordReader<R> {
         }
     }
 
-    fn read_record(&mut self) -> Result<Option<Record>> {
+    /// `Ok(None)` at the end of the file, `Ok(Some(None))` for a record the filter skips.
+    fn read_record(&mut self) -> Result<Option<Option<Record>>> {
         let start = self.offset;
         let mut header = [0u8; 12];
         let got = self.fill(&mut header)?;
@@ -139,6 +152,21 @@ impl<R: Read> RecordReader<R> {
                 limit: MAX_RECORD_BYTES,
             });
         }
+        if !self.keep.keeps(self.index) {
+            // Another shard's record: step over its data and footer unchecked.
+            let skip = length + 4;
+            let got = std::io::copy(&mut (&mut self.input).take(skip), &mut std::io::sink())
+                .map_err(|e| SceneError::io(&self.path, e))?;
+            if got < skip {
+                return Err(self.truncated(
+                    start,
+                    format!("record data and CRC need {skip} bytes, file ends after {got}"),
+                ));
+            }
+            self.offset += 16 + length;
+            self.index += 1;
+            return Ok(Some(None));
+        }
         let mut data = vec![0u8; length as usize];
         let got = self.fill(&mut data)?;
         if got < data.len() {
@@ -171,11 +199,11 @@ impl<R: Read> RecordReader<R> {
                 computed,
             });
         }
-        Ok(Some(Record {
+        Ok(Some(Some(Record {
             index,
             offset: start,
             data,
-        }))
+        })))
     }
 }
 
@@ -190,17 +218,21 @@ impl<R: Read> Iterator for RecordReader<R> {
         if self.done {
             return None;
         }
-        match self.read_record() {
-            Ok(Some(r)) => Some(Ok(r)),
-            Ok(None) => {
-                self.done = true;
-                None
-            }
-            Err(e) if e.is_skippable_record() => Some(Err(e)),
-            Err(e) => {
-                self.done = true;
-                Some(Err(e))
-            }
+        loop {
+            return match self.read_record() {
+                // Another shard's record.
+                Ok(Some(None)) => continue,
+                Ok(Some(Some(r))) => Some(Ok(r)),
+                Ok(None) => {
+                    self.done = true;
+                    None
+                }
+                Err(e) if e.is_skippable_record() => Some(Err(e)),
+                Err(e) => {
+                    self.done = true;
+                    Some(Err(e))
+                }
+            };
         }
     }
 }
@@ -295,6 +327,42 @@ mod tests {
         assert_eq!(recs[2].data, b"hello world");
         assert_eq!(recs[1].offset, 16 + 3);
         assert_eq!(recs[2].offset, 16 + 3 + 16);
+    }
+
+    /// A shard's filter hands out its records with their whole-file indices and offsets, steps
+    /// over the others without checking their data (another shard owns them), and still stops
+    /// at a truncated record.
+    #[test]
+    fn a_record_filter_keeps_a_shards_records() {
+        let mut bytes = encode_records([&b"r0"[..], b"r1", b"r2", b"r3", b"r4"]);
+        // Damage record 1's data: the shard that skips it does not notice.
+        bytes[16 + 2 + 12] ^= 0xff;
+        let filter = RecordFilter {
+            stride: 2,
+            offset: 0,
+        };
+        let recs: Vec<Record> = RecordReader::new("<t>", &bytes[..])
+            .only(filter)
+            .map(|r| r.unwrap())
+            .collect();
+        let got: Vec<(usize, u64, &[u8])> = recs
+            .iter()
+            .map(|r| (r.index, r.offset, r.data.as_slice()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![(0, 0, &b"r0"[..]), (2, 36, &b"r2"[..]), (4, 72, &b"r4"[..])]
+        );
+        let odd = RecordFilter {
+            stride: 2,
+            offset: 1,
+        };
+        let r: Vec<_> = RecordReader::new("<t>", &bytes[..]).only(odd).collect();
+        assert!(matches!(r[0], Err(SceneError::DataCrc { record: 1, .. })));
+        assert_eq!(r[1].as_ref().unwrap().index, 3);
+        let cut = &bytes[..bytes.len() - 3];
+        let r: Vec<_> = RecordReader::new("<t>", cut).only(filter).collect();
+        assert!(matches!(r.last(), Some(Err(SceneError::Truncated { .. }))));
     }
 
     #[test]

@@ -6,6 +6,7 @@ use crate::config::SynthConfig;
 use crate::error::SynthError;
 use crate::world::{Timeline, generate_scenario_on};
 use rayon::prelude::*;
+use scene::shard::Shard;
 use scene::{ObjectType, Scenario};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -88,6 +89,54 @@ pub fn write_dataset(
     shard_size: usize,
     progress: impl Fn(usize),
 ) -> Result<DatasetSummary, SynthError> {
+    write_dataset_shard(
+        config,
+        out_dir,
+        n_scenarios,
+        seed,
+        format,
+        shard_size,
+        Shard::WHOLE,
+        progress,
+    )
+}
+
+/// The scenario indices that `job_shard` writes: whole WOMD files (of `shard_size` scenarios;
+/// with fewer files than job shards, file `j` goes to job shard `j`, and the others write
+/// nothing), or AV2 scenarios.
+fn shard_scenarios(
+    n_scenarios: usize,
+    format: OutputFormat,
+    shard_size: usize,
+    job_shard: Shard,
+) -> Vec<usize> {
+    let unit = match format {
+        OutputFormat::Womd => shard_size,
+        OutputFormat::Av2 => 1,
+    };
+    let units: Vec<usize> = (0..n_scenarios.div_ceil(unit)).collect();
+    job_shard
+        .select(&units)
+        .into_iter()
+        .filter(|(_, keep)| keep.keeps(0))
+        .flat_map(|(u, _)| u * unit..((u + 1) * unit).min(n_scenarios))
+        .collect()
+}
+
+/// [`write_dataset`] of one job shard (see [`scene::shard`]): the job's shards, run anywhere
+/// in any order, write exactly the files of one unsharded run (each file whole, through a
+/// temporary name, so that a killed shard leaves no half file).
+#[allow(clippy::too_many_arguments)]
+pub fn write_dataset_shard(
+    config: &SynthConfig,
+    out_dir: &Path,
+    n_scenarios: usize,
+    seed: u64,
+    format: OutputFormat,
+    shard_size: usize,
+    job_shard: Shard,
+    progress: impl Fn(usize),
+) -> Result<DatasetSummary, SynthError> {
     config.validate().map_err(SynthError::Config)?;
     if shard_size == 0 {
         return Err(SynthError::Request("shard size must be at least 1".into()));
@@ -114,30 +163,27 @@ pub fn write_dataset(
     // Generate a batch at a time so memory stays bounded while all cores are busy.
     let batch = shard_size.max(rayon::current_num_threads() * 4);
     let mut writer: Option<(usize, PathBuf, scene::womd::ScenarioWriter)> = None;
-    let mut start = 0;
-    while start < n_scenarios {
-        let end = (start + batch).min(n_scenarios);
-        let scenes: Vec<Scenario> = (start..end)
-            .into_par_iter()
-            .map(|i| dataset_scenario(config, seed, i as u64, format))
+    let indices = shard_scenarios(n_scenarios, format, shard_size, job_shard);
+    for part in indices.chunks(batch) {
+        let scenes: Vec<Scenario> = part
+            .par_iter()
+            .map(|&i| dataset_scenario(config, seed, i as u64, format))
             .collect::<Result<_, _>>()?;
-        for (offset, scenario) in scenes.iter().enumerate() {
-            let index = start + offset;
+        for (&index, scenario) in part.iter().zip(&scenes) {
             match format {
                 OutputFormat::Womd => {
                     let shard = index / shard_size;
                     if writer.as_ref().is_none_or(|(k, _, _)| *k != shard) {
                         if let Some((_, path, w)) = writer.take() {
-                            w.finish()
-                                .map_err(|source| SynthError::WriteWomd { path, source })?;
+                            finish_file(w, &path)?;
                         }
                         let path = out_dir.join(shard_name(shard, n_shards));
-                        let w = scene::womd::ScenarioWriter::create(&path).map_err(|source| {
-                            SynthError::WriteWomd {
+                        let w = scene::womd::ScenarioWriter::create(temporary(&path)).map_err(
+                            |source| SynthError::WriteWomd {
                                 path: path.clone(),
                                 source,
-                            }
-                        })?;
+                            },
+                        )?;
                         summary.files.push(path.clone());
                         writer = Some((shard, path, w));
                     }
@@ -186,11 +232,9 @@ pub fn write_dataset(
             );
             progress(summary.scenarios);
         }
-        start = end;
     }
     if let Some((_, path, w)) = writer.take() {
-        w.finish()
-            .map_err(|source| SynthError::WriteWomd { path, source })?;
+        finish_file(w, &path)?;
     }
     let manifest = Manifest {
         generator: concat!("redmotion synth ", env!("CARGO_PKG_VERSION")),
@@ -202,8 +246,34 @@ pub fn write_dataset(
     };
     let path = out_dir.join(MANIFEST);
     let json = serde_json::to_vec_pretty(&manifest).expect("manifest serialises");
-    std::fs::write(&path, json).map_err(|source| SynthError::Io { path, source })?;
+    // Every job shard writes the same manifest: through its own temporary name.
+    let tmp = temporary(&path);
+    std::fs::write(&tmp, json)
+        .and_then(|()| std::fs::rename(&tmp, &path))
+        .map_err(|source| SynthError::Io { path, source })?;
     Ok(summary)
+}
+
+/// The name a file has while it is written: hidden, in the same folder, per process.
+fn temporary(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.partial-{}", std::process::id()))
+}
+
+/// Closes a WOMD file written under its [`temporary`] name and gives it its name.
+fn finish_file(w: scene::womd::ScenarioWriter, path: &Path) -> Result<(), SynthError> {
+    let err = |source| SynthError::WriteWomd {
+        path: path.to_path_buf(),
+        source,
+    };
+    w.finish().map_err(err)?;
+    std::fs::rename(temporary(path), path).map_err(|source| SynthError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Scenario `index` of the dataset with `seed` exactly as [`write_dataset`] writes it in

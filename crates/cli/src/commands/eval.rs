@@ -3,10 +3,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use predict::evaluate::Evaluator;
 
 use crate::predictors::{NetworkArgs, count_scenes, for_each_chunk};
+use crate::state::{EvalPartial, ShardState};
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -21,12 +22,26 @@ pub struct Args {
     /// Also write the metrics as JSON to this file.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
+    /// Write the exact partial state of this run for `redmotion merge-metrics`; sharded, the
+    /// shard is added to the name (`m.state` -> `m-00001-of-00004.state`) and a rerun of a
+    /// shard whose state exists does nothing.
+    #[arg(long, value_name = "OUT.state")]
+    pub state: Option<PathBuf>,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let shard = args.shard.resolve("eval")?;
+    let state_path = args.state.as_ref().map(|p| shard.output_path(p));
+    if let Some(p) = &state_path
+        && crate::sharding::already_done("eval", shard, p)
+    {
+        return Ok(());
+    }
     let config = super::evaluate::metrics_config(args.metrics_config.as_ref())?;
     let predictor = args.network.load()?;
-    let inputs = crate::datasets::resolve(&args.network.data)?;
+    let inputs = crate::datasets::resolve_shard(&args.network.data, shard)?;
     let bar = crate::progress::bar(count_scenes(&inputs)?, "evaluating");
     let baseline = predict::ConstantVelocity::default();
     let mut model_eval = Evaluator::new(&config, false)?;
@@ -40,28 +55,58 @@ pub fn run(args: Args) -> Result<()> {
         Ok(())
     })?;
     bar.finish_and_clear();
-    let model_result = model_eval.finish();
+    let part = EvalPartial {
+        shard,
+        predictor: predictor.name().to_string(),
+        checkpoint: args.network.checkpoint.clone(),
+        model: model_eval.state().clone(),
+        baseline: args.baseline.then(|| base_eval.state().clone()),
+        fallbacks: predictor.fallbacks(),
+    };
+    let (mut text, json) = output(&part);
+    if !shard.is_whole() {
+        text = format!(
+            "shard {shard} (merge the --state files with `redmotion merge-metrics`)\n{text}"
+        );
+    }
+    crate::output::print(&text)?;
+    if let Some(path) = &args.json {
+        crate::sharding::write_bytes_atomically(
+            &shard.output_path(path),
+            (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+        )?;
+    }
+    if let Some(path) = &state_path {
+        ShardState::Eval(part).write(path)?;
+        eprintln!("eval: state written to {}", path.display());
+    }
+    Ok(())
+}
+
+/// The table and JSON of an evaluation (one process's, or the merge of a job's shards).
+pub fn output(part: &EvalPartial) -> (String, serde_json::Value) {
+    let model_result = part.model.finish();
     let mut text = format!(
         "{} on {} scenes ({})\n{}",
-        predictor.name(),
-        model_eval.scenes(),
-        args.network.checkpoint.display(),
+        part.predictor,
+        part.model.scenes(),
+        part.checkpoint.display(),
         model_result.to_table()
     );
-    if predictor.fallbacks() > 0 {
+    if part.fallbacks > 0 {
         text.push_str(&format!(
             "{} objects forecast by the constant-velocity fallback (the network cannot take them)\n",
-            predictor.fallbacks()
+            part.fallbacks
         ));
     }
     let mut json = serde_json::json!({
-        "checkpoint": args.network.checkpoint,
-        "scenes": model_eval.scenes(),
-        "model_fallbacks": predictor.fallbacks(),
+        "checkpoint": part.checkpoint,
+        "scenes": part.model.scenes(),
+        "model_fallbacks": part.fallbacks,
         "model": model_result.to_json(),
     });
-    if args.baseline {
-        let b = base_eval.finish();
+    if let Some(baseline) = &part.baseline {
+        let b = baseline.finish();
         text.push_str(&format!("\nconstant-velocity baseline\n{}", b.to_table()));
         text.push_str(&format!(
             "\nminADE model / constant velocity: {:.3} / {:.3} = {:.3}\n",
@@ -71,10 +116,5 @@ pub fn run(args: Args) -> Result<()> {
         ));
         json["constant_velocity"] = b.to_json();
     }
-    crate::output::print(&text)?;
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n")
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(())
+    (text, json)
 }

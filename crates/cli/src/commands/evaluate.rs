@@ -3,6 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
+use scene::shard::Shard;
+
+use crate::state::ShardState;
 
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -34,19 +37,29 @@ pub struct Args {
     /// account name, parameter count) only warn either way: they change no score.
     #[arg(long)]
     pub allow_invalid: bool,
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
+    /// Write the exact partial state of this run (every match and value) for `redmotion
+    /// merge-metrics`; sharded, the shard is added to the name (`m.state` ->
+    /// `m-00001-of-00004.state`) and a rerun of a shard whose state exists does nothing.
+    #[arg(long, value_name = "OUT.state")]
+    pub state: Option<PathBuf>,
 }
 
-/// Scores a WOMD submission after the validator (`metrics::evaluate_womd_validated`): header
-/// problems are printed as notes, errors in the predictions refuse it unless `allow_invalid`.
+/// Scores (this shard of) a WOMD submission after the validator
+/// (`metrics::evaluate_womd_validated_shard`): header problems are printed as notes, errors in
+/// the predictions refuse it unless `allow_invalid`.
 fn evaluate_womd(
     args: &Args,
     config: &metrics::MotionMetricsConfig,
-) -> Result<metrics::WomdReport> {
-    let evaluation = match metrics::evaluate_womd_validated(
+    shard: Shard,
+) -> Result<metrics::WomdPartial> {
+    let (part, validation) = match metrics::evaluate_womd_validated_shard(
         &args.scenarios,
         &args.submission,
         config,
         args.allow_invalid,
+        shard,
     ) {
         Ok(e) => e,
         Err(metrics::MetricsError::InvalidSubmission { report }) => {
@@ -70,16 +83,10 @@ fn evaluate_womd(
         }
         Err(e) => return Err(e.into()),
     };
-    for p in evaluation
-        .validation
-        .problems
-        .iter()
-        .filter(|p| p.kind.is_header())
-    {
+    for p in validation.problems.iter().filter(|p| p.kind.is_header()) {
         eprintln!("note: {p} (not scored; the server would need it)");
     }
-    let errors: Vec<String> = evaluation
-        .validation
+    let errors: Vec<String> = validation
         .prediction_errors()
         .map(|p| p.to_string())
         .collect();
@@ -90,7 +97,25 @@ fn evaluate_womd(
             errors.len(),
         );
     }
-    Ok(evaluation.report)
+    Ok(part)
+}
+
+/// The table and JSON of a whole evaluation (also what `merge-metrics` prints for its shards).
+pub fn womd_output(report: &metrics::WomdReport) -> (String, serde_json::Value) {
+    (report.to_table(), report.to_json())
+}
+
+/// The table and JSON of a whole AV2 evaluation.
+pub fn av2_output(report: &metrics::av2_metrics::Av2Report) -> (String, serde_json::Value) {
+    (report.to_table(), report.to_json())
+}
+
+/// The first line of a shard's own table: how much of the submission it scored.
+fn shard_heading(shard: Shard, evaluated: usize, unmatched: usize) -> String {
+    format!(
+        "shard {shard}: {evaluated} scenarios of the submission scored here, {unmatched} left to \
+         other shards (merge the --state files with `redmotion merge-metrics`)\n"
+    )
 }
 
 /// The metrics config from `--metrics-config`, or the challenge default.
@@ -106,22 +131,51 @@ pub fn metrics_config(path: Option<&PathBuf>) -> Result<metrics::MotionMetricsCo
 }
 
 pub fn run(args: Args) -> Result<()> {
-    let (table, json) = match args.format {
+    let shard = args.shard.resolve("evaluate")?;
+    let state_path = args.state.as_ref().map(|p| shard.output_path(p));
+    let json_path = args.json.as_ref().map(|p| shard.output_path(p));
+    if let Some(p) = &state_path
+        && crate::sharding::already_done("evaluate", shard, p)
+    {
+        return Ok(());
+    }
+    let (state, (table, json)) = match args.format {
         Format::Womd => {
             let config = metrics_config(args.metrics_config.as_ref())?;
-            let report = evaluate_womd(&args, &config)?;
-            (report.to_table(), report.to_json())
+            let part = evaluate_womd(&args, &config, shard)?;
+            let output = if shard.is_whole() {
+                womd_output(&metrics::WomdPartial::merge_all(vec![part.clone()])?)
+            } else {
+                let own = metrics::WomdReport::from_accumulator(&part.accumulator);
+                let heading = shard_heading(shard, part.evaluated.len(), part.unmatched.len());
+                (heading + &own.to_table(), own.to_json())
+            };
+            (ShardState::EvaluateWomd(part), output)
         }
         Format::Av2 => {
             let dirs = av2::find_scenario_dirs(&args.scenarios)?;
-            let report = metrics::evaluate_av2(&dirs, &args.submission)?;
-            (report.to_table(), report.to_json())
+            let part = metrics::evaluate_av2_shard(&dirs, &args.submission, shard)?;
+            let output = if shard.is_whole() {
+                av2_output(&metrics::Av2Partial::merge_all(vec![part.clone()])?)
+            } else {
+                let own =
+                    metrics::av2_metrics::Av2Report::from_scenarios(part.per_scenario.clone());
+                let heading = shard_heading(shard, part.evaluated.len(), part.unmatched.len());
+                (heading + &own.to_table(), own.to_json())
+            };
+            (ShardState::EvaluateAv2(part), output)
         }
     };
     crate::output::print(&table)?;
-    if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&json)? + "\n")
-            .with_context(|| format!("writing {}", path.display()))?;
+    if let Some(path) = &json_path {
+        crate::sharding::write_bytes_atomically(
+            path,
+            (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+        )?;
+    }
+    if let Some(path) = &state_path {
+        state.write(path)?;
+        eprintln!("evaluate: state written to {}", path.display());
     }
     Ok(())
 }

@@ -26,21 +26,35 @@ pub struct Args {
     /// Also write the Road Barlow Twins view B drawn with this seed (variant a only).
     #[arg(long)]
     pub augment_seed: Option<u64>,
+    /// With a shard (see --shard), the shards of a job write disjoint files into the same
+    /// folder, each shard ends with the marker `OUT/.done-<shard>` and a rerun of a shard
+    /// with its marker does nothing.
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
-    match args.variant {
+    let shard = args.shard.resolve("features")?;
+    let marker = args.out.join(format!(".done-{}", shard.suffix()));
+    if crate::sharding::already_done("features", shard, &marker) {
+        return Ok(());
+    }
+    let text = match args.variant {
         Variant::A => {
-            let s = features::export::write_features(&args.input, &args.out, args.augment_seed)?;
-            crate::output::print(&format!(
+            let options = features::a::sample::AOptions {
+                augment_seed: args.augment_seed,
+                ..Default::default()
+            };
+            let s =
+                features::export::write_features_a_shard(&args.input, &args.out, &options, shard)?;
+            format!(
                 "{} shards, {} scenes, {} samples written to {} ({} scenes without a valid target)\n",
                 s.shards,
                 s.scenes,
                 s.samples,
                 args.out.display(),
                 s.scenes_without_samples
-            ))?;
-            Ok(())
+            )
         }
         Variant::B => {
             if args.augment_seed.is_some() {
@@ -48,21 +62,28 @@ pub fn run(args: Args) -> Result<()> {
                     "--augment-seed is the Road Barlow Twins view of variant a; variant b has no such view"
                 );
             }
-            let s = features::export::write_features_b(
+            let s = features::export::write_features_b_shard(
                 &args.input,
                 &args.out,
                 &Default::default(),
                 &Default::default(),
+                shard,
             )
             .with_context(|| format!("variant b features of {}", args.input.display()))?;
-            crate::output::print(&format!(
+            format!(
                 "{} shards, {} scenes: {} files written to {}\n",
                 s.shards,
                 s.scenes,
                 s.files.len(),
                 args.out.display(),
-            ))?;
-            Ok(())
+            )
         }
+    };
+    if !shard.is_whole() {
+        std::fs::create_dir_all(&args.out)
+            .with_context(|| format!("creating {}", args.out.display()))?;
+        crate::sharding::write_bytes_atomically(&marker, text.as_bytes())?;
     }
+    crate::output::print(&text)?;
+    Ok(())
 }

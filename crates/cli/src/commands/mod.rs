@@ -8,6 +8,8 @@ pub mod experiment;
 pub mod features;
 pub mod infer;
 pub mod inspect;
+pub mod merge_metrics;
+pub mod merge_submission;
 pub mod predict;
 pub mod pretrain;
 pub mod render;

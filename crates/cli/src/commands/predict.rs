@@ -30,13 +30,23 @@ pub struct Args {
     /// Submission header: affiliation (required by the server).
     #[arg(long)]
     pub affiliation: Option<String>,
+    /// With a shard (see --shard), the shard is added to the output's name
+    /// (`p.binproto` -> `p-00001-of-00004.binproto`), a rerun of a shard whose output exists
+    /// does nothing, and `redmotion merge-submission` packs the shards into one upload.
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let format = SubmissionFormat::from_path(&args.out)?;
+    let shard = args.shard.resolve("predict")?;
+    let out = shard.output_path(&args.out);
+    if crate::sharding::already_done("predict", shard, &out) {
+        return Ok(());
+    }
     let config = metrics::MotionMetricsConfig::challenge();
     let predictor = args.network.load()?;
-    let inputs = crate::datasets::resolve(&args.network.data)?;
+    let inputs = crate::datasets::resolve_shard(&args.network.data, shard)?;
     let is_av2 = inputs
         .iter()
         .all(|i| i.kind == crate::datasets::InputKind::Av2);
@@ -86,8 +96,24 @@ pub fn run(args: Args) -> Result<()> {
         ),
         ..Default::default()
     };
-    write_submission(&args.out, &av2_scenes, &forecasts, &header, &config)
-        .with_context(|| format!("writing {}", args.out.display()))?;
+    // Validated before it takes its name: a shard's output that exists is a finished shard.
+    let tmp = crate::sharding::temporary_path(&out);
+    let written = write_submission(&tmp, &av2_scenes, &forecasts, &header, &config)
+        .with_context(|| format!("writing {}", out.display()))
+        .and_then(|_| {
+            if is_av2 {
+                return Ok(String::new());
+            }
+            validate_written(&tmp, &out, &config, &requirements, shard)
+        });
+    let validated =
+        match written.and_then(|text| crate::sharding::commit(&tmp, &out).map(|()| text)) {
+            Ok(text) => text,
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                return Err(e);
+            }
+        };
     let mut text = format!(
         "wrote {} ({} scenes, {} objects) to {}\n",
         match format {
@@ -96,7 +122,7 @@ pub fn run(args: Args) -> Result<()> {
         },
         forecasts.len(),
         forecasts.iter().map(|f| f.agents.len()).sum::<usize>(),
-        args.out.display()
+        out.display()
     );
     if predictor.fallbacks() > 0 {
         text.push_str(&format!(
@@ -104,24 +130,40 @@ pub fn run(args: Args) -> Result<()> {
             predictor.fallbacks()
         ));
     }
-    if !is_av2 {
-        let loaded = metrics::submission::womd_file::read_submission(&args.out)?;
-        let report = metrics::validate::validate(
-            &config,
-            &requirements,
-            &loaded.submission,
-            &loaded.shards_with_other_header,
-        );
-        let errors: Vec<String> = report.errors().map(|p| format!("{p:?}")).collect();
-        if !errors.is_empty() {
-            bail!(
-                "the written submission fails validation ({} errors), first: {}",
-                errors.len(),
-                errors[0]
-            );
-        }
-        text.push_str("validator: no errors\n");
-    }
+    text.push_str(&validated);
     crate::output::print(&text)?;
     Ok(())
+}
+
+/// Validates the WOMD submission written at `tmp` (to become `out`) against the scenes it was
+/// made from (this shard's, when sharded).
+fn validate_written(
+    tmp: &std::path::Path,
+    out: &std::path::Path,
+    config: &metrics::MotionMetricsConfig,
+    requirements: &[ScenarioRequirements],
+    shard: scene::shard::Shard,
+) -> Result<String> {
+    let loaded = metrics::submission::womd_file::read_submission(tmp)?;
+    let check = if shard.is_whole() {
+        metrics::validate::validate
+    } else {
+        metrics::validate::validate_shard
+    };
+    let report = check(
+        config,
+        requirements,
+        &loaded.submission,
+        &loaded.shards_with_other_header,
+    );
+    let errors: Vec<String> = report.errors().map(|p| format!("{p:?}")).collect();
+    if !errors.is_empty() {
+        bail!(
+            "the submission for {} fails validation ({} errors), first: {}",
+            out.display(),
+            errors.len(),
+            errors[0]
+        );
+    }
+    Ok("validator: no errors\n".into())
 }

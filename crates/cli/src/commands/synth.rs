@@ -31,9 +31,20 @@ pub struct Args {
     /// World settings as TOML (any subset of the fields of `synth::SynthConfig`).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// With a shard (see --shard), this task writes its part of the files (whole WOMD files or
+    /// AV2 scenarios) into the same folder: together the job's shards write exactly the files
+    /// of one unsharded run. Each shard ends with the marker `OUT/.done-<shard>`; a rerun of a
+    /// shard with its marker does nothing.
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
+    let shard = args.shard.resolve("synth")?;
+    let marker = args.out.join(format!(".done-{}", shard.suffix()));
+    if crate::sharding::already_done("synth", shard, &marker) {
+        return Ok(());
+    }
     let config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -47,17 +58,18 @@ pub fn run(args: Args) -> Result<()> {
         Format::Av2 => synth::OutputFormat::Av2,
     };
     let pb = crate::progress::bar(args.scenarios as u64, "synth");
-    let summary = synth::write_dataset(
+    let summary = synth::write_dataset_shard(
         &config,
         &args.out,
         args.scenarios,
         args.seed,
         format,
         args.shard_size,
+        shard,
         |done| pb.set_position(done as u64),
     )?;
     pb.finish_and_clear();
-    crate::output::print(&format!(
+    let text = format!(
         "wrote {} scenarios ({} files) to {}\n  tracks: {} (vehicles {}, pedestrians {}, cyclists {})\n  tracks to predict: {}\n",
         summary.scenarios,
         summary.files.len(),
@@ -67,6 +79,10 @@ pub fn run(args: Args) -> Result<()> {
         summary.pedestrians,
         summary.cyclists,
         summary.tracks_to_predict,
-    ))?;
+    );
+    if !shard.is_whole() {
+        crate::sharding::write_bytes_atomically(&marker, text.as_bytes())?;
+    }
+    crate::output::print(&text)?;
     Ok(())
 }

@@ -14,17 +14,29 @@ pub struct Args {
     pub metrics_config: Option<PathBuf>,
     /// The submission (`.binproto`/`.bin` or `.tar.gz`).
     pub submission: PathBuf,
+    /// Check against one shard of the ground truth: the submission's scenarios in that shard
+    /// (those of other shards are left to them; only an unsharded run finds a scenario that is
+    /// in no shard).
+    #[command(flatten)]
+    pub shard: crate::sharding::ShardArgs,
 }
 
 pub fn run(args: Args) -> Result<()> {
     let config = super::evaluate::metrics_config(args.metrics_config.as_ref())?;
-    let report = metrics::validate_submission(&args.scenarios, &args.submission, &config)?;
+    let shard = args.shard.resolve("validate-submission")?;
+    let report =
+        metrics::validate_submission_shard(&args.scenarios, &args.submission, &config, shard)?;
     crate::output::print(&report.to_text())?;
     if !report.is_valid() {
         bail!(
-            "{}: {} error(s); the submission would be rejected",
+            "{}: {} error(s){}; the submission would be rejected",
             args.submission.display(),
-            report.error_count()
+            report.error_count(),
+            if shard.is_whole() {
+                String::new()
+            } else {
+                format!(" in shard {shard}")
+            }
         );
     }
     Ok(())

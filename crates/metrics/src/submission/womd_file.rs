@@ -282,23 +282,33 @@ pub fn write_tar_gz(
     shards: usize,
 ) -> Result<()> {
     let shards = shards.max(1);
+    let per_shard = predictions.len().div_ceil(shards).max(1);
+    let members: Vec<(String, Vec<u8>)> = (0..shards)
+        .map(|i| {
+            let part = predictions
+                .get(i * per_shard..((i + 1) * per_shard).min(predictions.len()))
+                .unwrap_or(&[]);
+            let name = format!("{base_name}-{i:05}-of-{shards:05}");
+            (name, build_submission(header, part).encode_to_vec())
+        })
+        .collect();
+    write_tar_gz_members(path, &members)
+}
+
+/// Writes a gzip'ed tar of regular-file members (name, bytes) in the given order: the form the
+/// challenge server accepts for `MotionChallengeSubmission` shards.
+pub fn write_tar_gz_members(path: &Path, members: &[(String, Vec<u8>)]) -> Result<()> {
     let file = std::fs::File::create(path).map_err(|e| MetricsError::io(path, e))?;
     let gz = flate2::write::GzEncoder::new(file, flate2::Compression::default());
     let mut tar = tar::Builder::new(gz);
-    let per_shard = predictions.len().div_ceil(shards).max(1);
-    for i in 0..shards {
-        let part = predictions
-            .get(i * per_shard..((i + 1) * per_shard).min(predictions.len()))
-            .unwrap_or(&[]);
-        let bytes = build_submission(header, part).encode_to_vec();
+    for (name, bytes) in members {
         let mut h = tar::Header::new_gnu();
         // '0' (regular file), not the old-style NUL typeflag a fresh header carries.
         h.set_entry_type(tar::EntryType::Regular);
         h.set_size(bytes.len() as u64);
         h.set_mode(0o644);
         h.set_cksum();
-        let name = format!("{base_name}-{i:05}-of-{shards:05}");
-        tar.append_data(&mut h, &name, bytes.as_slice())
+        tar.append_data(&mut h, name, bytes.as_slice())
             .map_err(|e| MetricsError::io(path, e))?;
     }
     let gz = tar.into_inner().map_err(|e| MetricsError::io(path, e))?;

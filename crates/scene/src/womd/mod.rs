@@ -86,6 +86,12 @@ impl ScenarioReader {
         })
     }
 
+    /// Read only the records `filter` keeps (a job shard's part of the file).
+    pub fn only(mut self, filter: crate::shard::RecordFilter) -> Self {
+        self.records = self.records.only(filter);
+        self
+    }
+
     /// Skip records that frame correctly but do not decode as a valid Scenario, counting them
     /// (see [`ScenarioReader::skipped`]). Framing errors (bad CRC, truncation) still end the
     /// stream with an error, since the position of the next record is unknown.

@@ -499,6 +499,12 @@ impl ExampleReader {
             records: RecordReader::open(path)?,
         })
     }
+
+    /// Read only the records `filter` keeps (a job shard's part of the file).
+    pub fn only(mut self, filter: crate::shard::RecordFilter) -> Self {
+        self.records = self.records.only(filter);
+        self
+    }
 }
 
 impl Iterator for ExampleReader {
