@@ -22,8 +22,9 @@ def test_read_write_round_trip(synth_av2, tmp_path):
         np.testing.assert_array_equal(a.to_arrays(dtype="float64")["states"],
                                       b.to_arrays(dtype="float64")["states"])
         assert [t.av2 for t in a.tracks] == [t.av2 for t in b.tracks]
+    # Split as the CLI's --shard splits: contiguous blocks of folders.
     parts = [len(list(av2.read(synth_av2, shard_index=i, num_shards=2))) for i in range(2)]
-    assert parts == [2, 1]
+    assert parts == [1, 2]
 
 
 def test_real_scenario(shared):

@@ -88,6 +88,18 @@ def test_shards_split_disjointly(synth_womd):
         womd.read(synth_womd, shard_index=2, num_shards=2)
 
 
+def test_more_shards_than_files_split_records(synth_womd):
+    """With fewer files than shards every part reads every file and keeps its records
+    (round-robin), as `redmotion ... --shard I/N` does: the parts partition the records."""
+    files = womd.list_shards(synth_womd)
+    n = len(files) + 3
+    all_ids = [s.scenario_id for s in womd.read(synth_womd)]
+    parts = [[s.scenario_id for s in womd.read(synth_womd, shard_index=i, num_shards=n)]
+             for i in range(n)]
+    assert sorted(sum(parts, [])) == sorted(all_ids)
+    assert all(len(p) >= len(all_ids) // n for p in parts)
+
+
 def _corrupt_copy(src, dst):
     """A copy of `src` with one byte of the second record's payload flipped (data CRC wrong)."""
     raw = bytearray(src.read_bytes())

@@ -107,10 +107,14 @@ pub fn resolve_shard(inputs: &[PathBuf], shard: Shard) -> Result<Vec<Input>> {
         .map(|(i, keep)| Input { records: keep, ..i })
         .collect();
     let by_records = mine.iter().any(|i| !i.records.is_all());
+    say_shard_inputs(shard, mine.len(), all.len(), by_records);
+    Ok(mine)
+}
+
+/// Says on stderr which part of the inputs a shard reads.
+pub fn say_shard_inputs(shard: Shard, taken: usize, total: usize, by_records: bool) {
     eprintln!(
-        "shard {shard}: {} of {} inputs{}",
-        mine.len(),
-        all.len(),
+        "shard {shard}: {taken} of {total} inputs{}",
         if by_records {
             format!(
                 " (every {}th record: fewer inputs than shards)",
@@ -120,7 +124,28 @@ pub fn resolve_shard(inputs: &[PathBuf], shard: Shard) -> Result<Vec<Input>> {
             String::new()
         }
     );
-    Ok(mine)
+}
+
+/// [`say_shard_inputs`] for ground-truth paths that a library function splits itself
+/// (`metrics::evaluate_womd_shard` and friends split exactly so).
+pub fn say_ground_truth_shard(shard: Shard, paths: &[PathBuf], av2: bool) -> Result<()> {
+    if shard.is_whole() {
+        return Ok(());
+    }
+    let items = if av2 {
+        av2::find_scenario_dirs(paths)?
+    } else {
+        scene::inputs::expand(paths)?
+    };
+    let picked = shard.select(&items);
+    let by_records = !av2 && picked.iter().any(|(_, f)| !f.is_all());
+    let taken = if av2 {
+        picked.iter().filter(|(_, f)| f.keeps(0)).count()
+    } else {
+        picked.len()
+    };
+    say_shard_inputs(shard, taken, items.len(), by_records);
+    Ok(())
 }
 
 fn has_av2_subdirs(dir: &Path) -> bool {

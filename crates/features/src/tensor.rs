@@ -195,20 +195,32 @@ impl TensorFile {
             .iter()
             .map(|(k, v)| (k.clone(), v.clone()))
             .collect();
-        safetensors::serialize(
+        let err = |what: String| FeatureError::Tensor {
+            path: path.to_path_buf(),
+            what,
+        };
+        let bytes = safetensors::serialize(
             views.iter().map(|(k, v)| (k.as_str(), v)),
             if meta.is_empty() { None } else { Some(meta) },
         )
-        .map_err(|e| FeatureError::Tensor {
-            path: path.to_path_buf(),
-            what: e.to_string(),
-        })
+        .map_err(|e| err(e.to_string()))?;
+        sorted_metadata(bytes).map_err(err)
     }
 
-    /// Writes the file at `path`.
+    /// Writes the file at `path` through a temporary name (a reader never sees half a file).
     pub fn write(&self, path: &Path) -> Result<()> {
         let bytes = self.to_bytes(path)?;
-        std::fs::write(path, bytes).map_err(|e| FeatureError::io(path, e))
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = path.with_file_name(format!(".{name}.partial-{}", std::process::id()));
+        std::fs::write(&tmp, bytes)
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp);
+                FeatureError::io(path, e)
+            })
     }
 
     /// Reads a safetensors file (all tensors, all metadata).
@@ -264,4 +276,37 @@ impl TensorFile {
         }
         Ok(out)
     }
+}
+
+/// The same safetensors file with its header's keys in sorted order. `safetensors::serialize`
+/// takes the metadata as a `HashMap` and writes it in that map's iteration order, which is
+/// random per process: the same tensors would give other bytes on every run, and the files of
+/// a sharded export would differ from an unsharded one's.
+fn sorted_metadata(file: Vec<u8>) -> std::result::Result<Vec<u8>, String> {
+    let n = file
+        .get(..8)
+        .map(|b| u64::from_le_bytes(b.try_into().expect("8 bytes")) as usize)
+        .ok_or("safetensors output shorter than its header length")?;
+    let header = file
+        .get(8..8 + n)
+        .ok_or("safetensors header past the end")?;
+    let mut value: serde_json::Value =
+        serde_json::from_slice(header).map_err(|e| format!("safetensors header: {e}"))?;
+    if let Some(meta) = value
+        .get_mut("__metadata__")
+        .and_then(|m| m.as_object_mut())
+    {
+        let mut entries: Vec<(String, serde_json::Value)> =
+            std::mem::take(meta).into_iter().collect();
+        entries.sort_by(|a, b| a.0.cmp(&b.0));
+        meta.extend(entries);
+    }
+    let mut text = serde_json::to_vec(&value).map_err(|e| e.to_string())?;
+    // The data must start 8-byte aligned: the format pads the header with spaces.
+    text.resize(text.len().next_multiple_of(8), b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + file.len() - 8 - n);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&file[8 + n..]);
+    Ok(out)
 }

@@ -644,3 +644,46 @@ impl WomdAccumulator {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::MeanAccumulator;
+
+    /// The mean does not depend on the order of the values or on how they were split into
+    /// merged parts (a plain running sum does: these values are chosen so that it would).
+    #[test]
+    fn the_mean_is_the_same_in_any_order_and_split() {
+        let values: Vec<f64> = (0..1000)
+            .map(|i| ((i * 7919) % 1013) as f64 * 0.1 + 1e-9 * i as f64)
+            .chain([1e16, -1e16, 3.3])
+            .collect();
+        let whole = |vals: &[f64]| {
+            let mut a = MeanAccumulator::default();
+            vals.iter().for_each(|v| a.add(*v));
+            a
+        };
+        let reference = whole(&values).mean();
+        let mut reversed = values.clone();
+        reversed.reverse();
+        assert_eq!(whole(&reversed).mean().to_bits(), reference.to_bits());
+        let naive_forward: f64 = values.iter().sum();
+        let naive_backward: f64 = reversed.iter().sum();
+        assert_ne!(
+            naive_forward, naive_backward,
+            "the values must expose order"
+        );
+        for parts in [2, 3, 7] {
+            let mut merged = MeanAccumulator::default();
+            for chunk in values.chunks(values.len().div_ceil(parts)).rev() {
+                merged.merge(&whole(chunk));
+            }
+            assert_eq!(
+                merged.mean().to_bits(),
+                reference.to_bits(),
+                "{parts} parts"
+            );
+        }
+        assert_eq!(MeanAccumulator::default().mean(), 0.0);
+        assert!(whole(&[1.0, f64::NAN]).mean().is_nan());
+    }
+}

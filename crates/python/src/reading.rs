@@ -10,6 +10,7 @@ use std::sync::mpsc::{Receiver, sync_channel};
 
 use pyo3::prelude::*;
 use scene::parallel::OrderedDecoder;
+use scene::shard::{RecordFilter, Shard};
 use scene::womd::tf_example::ExampleScene;
 
 use crate::errors::{PyResultExt, ToPyErr, invalid};
@@ -82,17 +83,32 @@ pub fn paths_arg(paths: &Bound<'_, PyAny>) -> PyResult<Vec<PathBuf>> {
         .map_err(|_| invalid("paths: expected a path (str or os.PathLike) or a list of paths"))
 }
 
-/// Shard `shard_index` of `num_shards` (every n-th file), for workers of a data loader.
-fn select(shards: Vec<PathBuf>, shard_index: usize, num_shards: usize) -> PyResult<Vec<PathBuf>> {
-    if num_shards == 0 || shard_index >= num_shards {
-        return Err(invalid(format!(
+/// Part `shard_index` of `num_shards` of `items`, split exactly as the CLI's `--shard I/N`
+/// splits them (`scene::shard`): contiguous blocks of files, or every n-th record of every file
+/// when there are fewer files than shards.
+fn select(
+    items: Vec<PathBuf>,
+    shard_index: usize,
+    num_shards: usize,
+) -> PyResult<Vec<(PathBuf, RecordFilter)>> {
+    let shard = Shard::new(shard_index, num_shards).map_err(|_| {
+        invalid(format!(
             "shard_index {shard_index} of num_shards {num_shards}: need 0 <= shard_index < num_shards"
-        )));
-    }
-    Ok(shards
+        ))
+    })?;
+    Ok(shard.select(&items))
+}
+
+/// [`select`] of AV2 folders (one scenario each: a folder is read when its record 0 is kept).
+fn select_folders(
+    items: Vec<PathBuf>,
+    shard_index: usize,
+    num_shards: usize,
+) -> PyResult<Vec<PathBuf>> {
+    Ok(select(items, shard_index, num_shards)?
         .into_iter()
-        .skip(shard_index)
-        .step_by(num_shards)
+        .filter(|(_, keep)| keep.keeps(0))
+        .map(|(d, _)| d)
         .collect())
 }
 
@@ -209,7 +225,7 @@ impl ExampleIterator {
 /// TFRecord CRCs are checked; a bad record raises `RedmotionError` naming file, record and byte
 /// offset. `skip_corrupt=True` skips records that do not decode (or whose data CRC is wrong)
 /// and counts them in `.skipped`; a broken frame still ends the file with an error.
-/// `shard_index`/`num_shards` keep every `num_shards`-th file starting at `shard_index` (one
+/// `shard_index`/`num_shards` read one part, split as the CLI's `--shard I/N` splits (one
 /// part per data-loader worker or node). `threads`: decoding threads (default: all cores).
 #[pyfunction]
 #[pyo3(signature = (paths, skip_corrupt = false, shard_index = 0, num_shards = 1, threads = None))]
@@ -220,9 +236,10 @@ pub fn read_womd(
     num_shards: usize,
     threads: Option<usize>,
 ) -> PyResult<ScenarioIterator> {
-    let files = select(list_shards(paths)?, shard_index, num_shards)?;
-    let decoder = OrderedDecoder::start(
-        files.clone(),
+    let parts = select(list_shards(paths)?, shard_index, num_shards)?;
+    let files = parts.iter().map(|(f, _)| f.clone()).collect();
+    let decoder = OrderedDecoder::start_filtered(
+        parts,
         skip_corrupt,
         threads.unwrap_or_else(self::threads),
         scene::womd::decode_scenario,
@@ -244,9 +261,10 @@ pub fn read_examples(
     num_shards: usize,
     threads: Option<usize>,
 ) -> PyResult<ExampleIterator> {
-    let files = select(list_shards(paths)?, shard_index, num_shards)?;
-    let decoder = OrderedDecoder::start(
-        files.clone(),
+    let parts = select(list_shards(paths)?, shard_index, num_shards)?;
+    let files = parts.iter().map(|(f, _)| f.clone()).collect();
+    let decoder = OrderedDecoder::start_filtered(
+        parts,
         skip_corrupt,
         threads.unwrap_or_else(self::threads),
         ExampleScene::decode,
@@ -268,7 +286,7 @@ pub fn read_av2(
     num_shards: usize,
     threads: Option<usize>,
 ) -> PyResult<ScenarioIterator> {
-    let dirs = select(list_av2_scenarios(paths)?, shard_index, num_shards)?;
+    let dirs = select_folders(list_av2_scenarios(paths)?, shard_index, num_shards)?;
     let stream = Av2Stream::start(dirs.clone(), threads.unwrap_or_else(self::threads));
     Ok(ScenarioIterator {
         source: Mutex::new(Source::Av2(stream)),

@@ -139,6 +139,7 @@ pub fn run(args: Args) -> Result<()> {
     {
         return Ok(());
     }
+    crate::datasets::say_ground_truth_shard(shard, &args.scenarios, args.format == Format::Av2)?;
     let (state, (table, json)) = match args.format {
         Format::Womd => {
             let config = metrics_config(args.metrics_config.as_ref())?;

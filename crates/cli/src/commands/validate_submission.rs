@@ -24,6 +24,7 @@ pub struct Args {
 pub fn run(args: Args) -> Result<()> {
     let config = super::evaluate::metrics_config(args.metrics_config.as_ref())?;
     let shard = args.shard.resolve("validate-submission")?;
+    crate::datasets::say_ground_truth_shard(shard, &args.scenarios, false)?;
     let report =
         metrics::validate_submission_shard(&args.scenarios, &args.submission, &config, shard)?;
     crate::output::print(&report.to_text())?;
