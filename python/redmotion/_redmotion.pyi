@@ -144,13 +144,18 @@ class ExampleIterator(Iterator[Example]):
 
 def read_womd(paths: Paths, skip_corrupt: bool = False, shard_index: int = 0,
               num_shards: int = 1, threads: Optional[int] = None) -> ScenarioIterator:
-    """Streams the Scenario records of WOMD TFRecord files (files, directories, globs)."""
+    """Streams the Scenario records of WOMD TFRecord files (files, directories, globs).
+
+    ``shard_index``/``num_shards`` read one part, split exactly as the CLI's ``--shard I/N``:
+    contiguous blocks of files, or every n-th record of every file when there are fewer files
+    than parts."""
 def read_examples(paths: Paths, skip_corrupt: bool = False, shard_index: int = 0,
                   num_shards: int = 1, threads: Optional[int] = None) -> ExampleIterator:
     """Streams the tf.Example records of WOMD v1.0 TFRecord files."""
 def read_av2(paths: Paths, shard_index: int = 0, num_shards: int = 1,
              threads: Optional[int] = None) -> ScenarioIterator:
-    """Streams AV2 scenarios (scenario folders, parquet files, or folders above them)."""
+    """Streams AV2 scenarios (scenario folders, parquet files, or folders above them); the
+    folders are split into contiguous parts as the CLI's ``--shard I/N`` splits them."""
 def list_shards(paths: Paths) -> List["os.PathLike[str]"]: ...
 def list_av2_scenarios(paths: Paths) -> List["os.PathLike[str]"]: ...
 def write_womd(path: PathLike, scenarios: Iterable[Scenario]) -> int: ...

@@ -43,7 +43,8 @@ class ScenarioDataset(_Base):  # type: ignore[misc]
     """Iterable over the scenarios of WOMD shards (``format="womd"``), WOMD v1.0 tf.Example
     shards (``"tf_example"``) or AV2 scenario folders (``"av2"``), each passed through
     ``transform`` (e.g. ``redmotion.features.variant_b``, then your own tensor conversion).
-    ``shard_index``/``num_shards`` split the files further (one part per node)."""
+    ``shard_index``/``num_shards`` split the input further (one part per node), as the CLI's
+    ``--shard I/N`` splits it."""
 
     def __init__(
         self,

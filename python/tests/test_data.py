@@ -77,6 +77,7 @@ def test_worker_sharding_follows_torch_worker_info(synth_womd, monkeypatch):
             state["rank"] = (rank, 2)
             state["worker"] = types.SimpleNamespace(id=worker, num_workers=2)
             seen.append([s.scenario_id for s in data.ScenarioDataset(synth_womd)])
-    # 3 shards over 4 processes: disjoint parts that together are everything.
+    # 3 files over 4 processes: split by records (as --shard 0..3/4 splits them), disjoint
+    # parts that together are everything, and no process idle.
     assert sorted(sum(seen, [])) == everything
-    assert sum(1 for part in seen if part) == 3
+    assert all(seen)

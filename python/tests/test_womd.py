@@ -92,12 +92,13 @@ def test_more_shards_than_files_split_records(synth_womd):
     """With fewer files than shards every part reads every file and keeps its records
     (round-robin), as `redmotion ... --shard I/N` does: the parts partition the records."""
     files = womd.list_shards(synth_womd)
-    n = len(files) + 3
+    n = len(files) + 1
     all_ids = [s.scenario_id for s in womd.read(synth_womd)]
     parts = [[s.scenario_id for s in womd.read(synth_womd, shard_index=i, num_shards=n)]
              for i in range(n)]
     assert sorted(sum(parts, [])) == sorted(all_ids)
-    assert all(len(p) >= len(all_ids) // n for p in parts)
+    # 3 files of 4 records in 4 parts: each file gives one record to each part.
+    assert [len(p) for p in parts] == [len(all_ids) // n] * n
 
 
 def _corrupt_copy(src, dst):

@@ -37,7 +37,7 @@ pub enum ShardState {
     /// `evaluate --format av2`.
     EvaluateAv2(Av2Partial),
     /// `eval`.
-    Eval(EvalPartial),
+    Eval(Box<EvalPartial>),
 }
 
 impl ShardState {

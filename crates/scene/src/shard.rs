@@ -5,7 +5,10 @@
 //! shard takes a contiguous block of files (so shard outputs concatenated in shard order keep the
 //! single-process order); with fewer files than shards, every shard reads every file and keeps
 //! the records whose `(file position + record index) % count` is its index ([`RecordFilter`]).
-//! Every record therefore belongs to exactly one shard, whatever `count` is.
+//! Every record therefore belongs to exactly one shard, whatever `count` is. Record-level parts
+//! are balanced to within one record per file when every file holds at least `count` records
+//! (few large files, the case this is for); they are not counted first, so that no file is read
+//! to plan the split.
 //!
 //! [`Shard::resolve`] picks the shard of a command: an explicit `--shard I/N`, else a SLURM job
 //! array (`SLURM_ARRAY_TASK_ID`, `SLURM_ARRAY_TASK_COUNT`, `SLURM_ARRAY_TASK_MIN`,

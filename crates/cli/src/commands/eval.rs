@@ -77,7 +77,7 @@ pub fn run(args: Args) -> Result<()> {
         )?;
     }
     if let Some(path) = &state_path {
-        ShardState::Eval(part).write(path)?;
+        ShardState::Eval(Box::new(part)).write(path)?;
         eprintln!("eval: state written to {}", path.display());
     }
     Ok(())

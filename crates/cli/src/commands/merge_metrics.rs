@@ -43,7 +43,7 @@ pub fn run(args: Args) -> Result<()> {
         }
         ShardState::Eval(_) => {
             let mut parts = states.into_iter().map(|s| match s {
-                ShardState::Eval(p) => p,
+                ShardState::Eval(p) => *p,
                 _ => unreachable!("read_job checked the kinds"),
             });
             let mut total: EvalPartial = parts.next().expect("read_job: at least one");
