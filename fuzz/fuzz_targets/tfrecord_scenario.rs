@@ -14,6 +14,18 @@ fuzz_target!(|data: &[u8]| {
             let _ = ex.to_scenario();
         }
     }
+    // A job shard's view of the same bytes: records of other shards are stepped over unchecked.
+    if let Some((&pick, _)) = data.split_first() {
+        let stride = usize::from(pick % 5) + 1;
+        let filter = scene::shard::RecordFilter {
+            stride,
+            offset: usize::from(pick / 5) % stride,
+        };
+        for record in RecordReader::new(path, data).allow_empty(true).only(filter) {
+            let Ok(record) = record else { break };
+            assert!(filter.keeps(record.index), "a record of another shard was handed out");
+        }
+    }
     // The raw bytes as a single record payload, past the framing checks.
     let record = scene::tfrecord::Record { index: 0, offset: 0, data: data.to_vec() };
     let _ = scene::womd::decode_scenario(path, &record);
