@@ -96,6 +96,49 @@ fn corrupt_input_fails_with_location_and_skip_corrupt_recovers() {
     assert_eq!(v["total"]["scenarios"], 1);
 }
 
+/// A record whose frame and CRCs are intact but whose protobuf is damaged: one message that
+/// names the file, the record, where the record starts, the proto field path and the byte of
+/// the fault; the same from `evaluate`'s ground-truth reader.
+#[test]
+fn a_damaged_scenario_is_reported_by_field_path_and_fault_byte() {
+    let dir = testdata::temp_dir("cli-fault");
+    let world = synth::SynthConfig::default();
+    let scenes: Vec<_> = (0..2)
+        .map(|i| synth::generate_scenario(&world, 3, i).unwrap())
+        .collect();
+    let mut payloads: Vec<Vec<u8>> = scenes.iter().map(scene::womd::encode_scenario).collect();
+    // The first track's first state's `center_x` key (field 2, wire type 1 = 0x11) in record
+    // 1: wire type 6 instead.
+    let tracks_at = payloads[1].iter().position(|&b| b == 0x12).unwrap();
+    let at = tracks_at
+        + payloads[1][tracks_at..]
+            .iter()
+            .position(|&b| b == 0x11)
+            .unwrap();
+    payloads[1][at] = 0x16;
+    let bytes = scene::tfrecord::encode_records(payloads.iter().map(Vec::as_slice));
+    let path = dir.join("damaged.tfrecord");
+    std::fs::write(&path, &bytes).unwrap();
+    let record_start = 16 + payloads[0].len();
+    let fault_byte = record_start + 12 + at;
+
+    let err = stderr_of_failure(&["inspect", path.to_str().unwrap()]);
+    assert_eq!(err.lines().count(), 1, "one message: {err}");
+    for part in [
+        "damaged.tfrecord".to_string(),
+        format!("record 1 (starts at byte {record_start})"),
+        "field tracks[0].states[0].center_x".to_string(),
+        format!("at byte {fault_byte}"),
+        "wire type 6".to_string(),
+    ] {
+        assert!(err.contains(&part), "{part:?} not in: {err}");
+    }
+    assert!(
+        !err.contains("ObjectState.") && !err.contains("Track.states"),
+        "{err}"
+    );
+}
+
 #[test]
 fn skip_corrupt_skips_a_record_whose_data_crc_is_wrong() {
     // Two synthetic scenarios, the second with a flipped payload byte: its frame (length and

@@ -185,10 +185,7 @@ fn open_ground_truth(
     let path = path.to_path_buf();
     Ok(Box::new(reader.map(move |r| {
         let record = r?;
-        GtScenario::decode_record(
-            &record.data,
-            &format!("{} record {}", path.display(), record.index),
-        )
+        GtScenario::decode_record(&path, &record)
     })))
 }
 

@@ -96,16 +96,26 @@ struct ScenarioTracksProto {
 }
 
 impl GtScenario {
-    /// Decodes the ground truth of one serialized WOMD `Scenario` record (`what` names the
-    /// record in errors). Unset fields take the proto2 defaults, as the official op sees them.
-    pub fn decode_record(bytes: &[u8], what: &str) -> crate::Result<Self> {
+    /// Decodes the ground truth of one WOMD `Scenario` record of the file at `path` (which
+    /// names it in errors). Unset fields take the proto2 defaults, as the official op sees them.
+    pub fn decode_record(
+        path: &std::path::Path,
+        record: &scene::tfrecord::Record,
+    ) -> crate::Result<Self> {
         use crate::MetricsError;
-        let p = <ScenarioTracksProto as prost::Message>::decode(bytes).map_err(|e| {
-            MetricsError::GroundTruth {
-                scenario_id: what.to_string(),
-                what: format!("not a valid Scenario proto: {e}"),
-            }
-        })?;
+        let p = <ScenarioTracksProto as prost::Message>::decode(record.data.as_slice()).map_err(
+            |e| {
+                // The same message as the full reader's: file, record, its start, and the
+                // field path and byte of the fault (not this reader's internal message names).
+                MetricsError::from(scene::SceneError::Decode {
+                    path: path.to_path_buf(),
+                    record: record.index,
+                    offset: record.offset,
+                    message: "waymo.open_dataset.Scenario",
+                    detail: scene::womd::fault_text(record, &e.to_string()),
+                })
+            },
+        )?;
         let scenario_id = p.scenario_id.unwrap_or_default();
         let err = |what: String| MetricsError::GroundTruth {
             scenario_id: scenario_id.clone(),

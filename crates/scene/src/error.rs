@@ -50,7 +50,7 @@ pub enum SceneError {
         length: u64,
         limit: u64,
     },
-    #[error("{path}: record {record} at byte {offset}: not a valid {message}: {detail}")]
+    #[error("{path}: record {record} (starts at byte {offset}): not a valid {message}: {detail}")]
     Decode {
         path: PathBuf,
         record: usize,

@@ -171,8 +171,16 @@ fn lists(path: &Path, batch: &RecordBatch, name: &str) -> Result<Vec<Vec<f64>>> 
 
 /// Reads all rows in file order.
 pub fn read_av2_submission(path: &Path) -> Result<Vec<Av2SubmissionRow>> {
-    let file = std::fs::File::open(path).map_err(|e| MetricsError::io(path, e))?;
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+    let bytes = std::fs::read(path).map_err(|e| MetricsError::io(path, e))?;
+    read_av2_submission_bytes(path, bytes::Bytes::from(bytes))
+}
+
+/// [`read_av2_submission`] of a file's contents; `path` names the source in errors.
+pub fn read_av2_submission_bytes(
+    path: &Path,
+    bytes: bytes::Bytes,
+) -> Result<Vec<Av2SubmissionRow>> {
+    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes)
         .and_then(|b| b.build())
         .map_err(|e| MetricsError::bad_file(path, format!("not a readable parquet file: {e}")))?;
     let mut rows = Vec::new();

@@ -332,15 +332,20 @@ pub struct LoadedSubmission {
 /// Reads a `.binproto`/`.bin` message or a `.tar.gz` of shards (detected by the gzip magic).
 pub fn read_submission(path: &Path) -> Result<LoadedSubmission> {
     let bytes = std::fs::read(path).map_err(|e| MetricsError::io(path, e))?;
+    read_submission_bytes(path, &bytes)
+}
+
+/// [`read_submission`] of a file's contents; `path` names the source in errors.
+pub fn read_submission_bytes(path: &Path, bytes: &[u8]) -> Result<LoadedSubmission> {
     if !bytes.starts_with(&[0x1f, 0x8b]) {
         return Ok(LoadedSubmission {
             path: path.to_path_buf(),
-            submission: decode(path, &bytes)?,
+            submission: decode(path, bytes)?,
             shard_names: Vec::new(),
             shards_with_other_header: Vec::new(),
         });
     }
-    let mut archive = tar::Archive::new(flate2::read::GzDecoder::new(bytes.as_slice()));
+    let mut archive = tar::Archive::new(flate2::read::GzDecoder::new(bytes));
     let mut shards: Vec<(String, Vec<u8>)> = Vec::new();
     let entries = archive
         .entries()

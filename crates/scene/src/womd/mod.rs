@@ -1,6 +1,7 @@
 //! WOMD readers and writers: `Scenario` protos in TFRecord shards, and v1.0 `tf.Example`s.
 
 pub mod convert;
+pub mod locate;
 pub mod proto;
 pub mod tf_example;
 mod wire;
@@ -40,7 +41,7 @@ fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
             record: record.index,
             offset: record.offset,
             message: "waymo.open_dataset.Scenario",
-            detail: format!("{e}{hint}"),
+            detail: format!("{}{hint}", fault_text(record, &e.to_string())),
         }
     })?;
     // A record that happens to parse as protobuf but is something else (a tf.Example parses:
@@ -63,6 +64,23 @@ fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
             msg.scenario_id.as_deref().unwrap_or("<no id>")
         ),
     })
+}
+
+/// Where the record breaks, for an error message: the proto field path and the byte of the
+/// file (the record's payload starts 12 bytes after its frame), from [`locate::locate`]; the
+/// decoder's own words when the wire format is sound.
+pub fn fault_text(record: &Record, decoder_error: &str) -> String {
+    match locate::locate(&record.data) {
+        Some(fault) => {
+            let byte = record.offset + 12 + fault.offset as u64;
+            if fault.field.is_empty() {
+                format!("at byte {byte}: {}", fault.what)
+            } else {
+                format!("field {} at byte {byte}: {}", fault.field, fault.what)
+            }
+        }
+        None => decoder_error.to_string(),
+    }
 }
 
 /// Encodes a scenario as the bytes of one TFRecord payload.
