@@ -101,17 +101,18 @@ pub fn write_dataset(
     )
 }
 
-/// The scenario indices that `job_shard` writes: whole WOMD files (of `shard_size` scenarios;
+/// The scenario indices (in order) that `job_shard` writes: whole WOMD files (of `shard_size` scenarios;
 /// with fewer files than job shards, file `j` goes to job shard `j`, and the others write
 /// nothing), or AV2 scenarios.
-fn shard_scenarios(
+pub fn shard_scenarios(
     n_scenarios: usize,
     format: OutputFormat,
     shard_size: usize,
     job_shard: Shard,
 ) -> Vec<usize> {
+    // (A zero shard size is refused by `write_dataset_shard`; here it only must not divide by 0.)
     let unit = match format {
-        OutputFormat::Womd => shard_size,
+        OutputFormat::Womd => shard_size.max(1),
         OutputFormat::Av2 => 1,
     };
     let units: Vec<usize> = (0..n_scenarios.div_ceil(unit)).collect();

@@ -32,7 +32,8 @@ pub mod world;
 
 pub use config::SynthConfig;
 pub use dataset::{
-    DatasetSummary, OutputFormat, dataset_scenario, shard_name, write_dataset, write_dataset_shard,
+    DatasetSummary, OutputFormat, dataset_scenario, shard_name, shard_scenarios, write_dataset,
+    write_dataset_shard,
 };
 pub use error::SynthError;
 pub use world::{Timeline, generate_scenario, generate_scenario_on};

@@ -107,7 +107,11 @@ pub fn womd_output(report: &metrics::WomdReport) -> (String, serde_json::Value) 
 
 /// The table and JSON of a whole AV2 evaluation.
 pub fn av2_output(report: &metrics::av2_metrics::Av2Report) -> (String, serde_json::Value) {
-    (report.to_table(), report.to_json())
+    let mut table = report.to_table();
+    if !table.ends_with('\n') {
+        table.push('\n');
+    }
+    (table, report.to_json())
 }
 
 /// The first line of a shard's own table: how much of the submission it scored.

@@ -57,7 +57,8 @@ pub fn run(args: Args) -> Result<()> {
         Format::Womd => synth::OutputFormat::Womd,
         Format::Av2 => synth::OutputFormat::Av2,
     };
-    let pb = crate::progress::bar(args.scenarios as u64, "synth");
+    let mine = synth::shard_scenarios(args.scenarios, format, args.shard_size, shard).len();
+    let pb = crate::progress::bar(mine as u64, "synth");
     let summary = synth::write_dataset_shard(
         &config,
         &args.out,
