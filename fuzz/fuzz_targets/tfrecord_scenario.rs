@@ -29,4 +29,10 @@ fuzz_target!(|data: &[u8]| {
     // The raw bytes as a single record payload, past the framing checks.
     let record = scene::tfrecord::Record { index: 0, offset: 0, data: data.to_vec() };
     let _ = scene::womd::decode_scenario(path, &record);
+    // The fault locator names a field wherever prost refuses the wire format, and never
+    // claims a fault in bytes prost accepts.
+    use prost::Message as _;
+    let prost_ok = scene::womd::proto::Scenario::decode(data).is_ok();
+    let fault = scene::womd::locate::locate(data);
+    assert_eq!(prost_ok, fault.is_none(), "prost ok: {prost_ok}, locator: {fault:?}");
 });

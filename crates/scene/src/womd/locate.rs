@@ -152,6 +152,10 @@ fn varint(b: &[u8], pos: &mut usize) -> Result<u64, &'static str> {
             return Err("a varint runs past the end of its message");
         };
         *pos += 1;
+        // The 10th byte holds bit 63 only (as prost decodes, a larger one overflows).
+        if i == 9 && byte > 1 {
+            return Err("a varint that overflows 64 bits");
+        }
         v |= u64::from(byte & 0x7f) << (7 * i);
         if byte & 0x80 == 0 {
             return Ok(v);

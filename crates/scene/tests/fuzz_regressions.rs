@@ -1,0 +1,52 @@
+//! Inputs the fuzz targets (`fuzz/`) found, kept as regression tests: each goes through the
+//! same checks as `fuzz_targets/tfrecord_scenario.rs` (no panic; the fault locator agrees with
+//! prost on whether the wire format is sound).
+
+use std::path::Path;
+
+use prost::Message as _;
+use scene::tfrecord::{Record, RecordReader};
+
+fn check(data: &[u8]) {
+    let path = Path::new("<regression>");
+    for record in RecordReader::new(path, data).allow_empty(true) {
+        let Ok(record) = record else { break };
+        let _ = scene::womd::decode_scenario(path, &record);
+    }
+    let record = Record {
+        index: 0,
+        offset: 0,
+        data: data.to_vec(),
+    };
+    let _ = scene::womd::decode_scenario(path, &record);
+    let prost_ok = scene::womd::proto::Scenario::decode(data).is_ok();
+    let fault = scene::womd::locate::locate(data);
+    assert_eq!(prost_ok, fault.is_none(), "locator: {fault:?}");
+}
+
+#[test]
+fn every_kept_fuzz_input_passes() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fuzz-regressions");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let data = std::fs::read(&path).unwrap();
+        println!("{}", path.display());
+        check(&data);
+        n += 1;
+    }
+    assert!(n >= 1, "no regression inputs in {}", dir.display());
+}
+
+/// The first finding: a 10-byte varint whose last byte overflows 64 bits (prost refuses it;
+/// the locator took it).
+#[test]
+fn a_varint_overflowing_64_bits_is_a_fault() {
+    let data = [
+        0x50, 0xff, 0xe8, 0xe8, 0xff, 0xff, 0xff, 0xef, 0xff, 0xff, 0x52,
+    ];
+    let fault = scene::womd::locate::locate(&data).expect("a fault");
+    assert_eq!(fault.field, "current_time_index");
+    assert!(fault.what.contains("overflows"), "{}", fault.what);
+    check(&data);
+}
