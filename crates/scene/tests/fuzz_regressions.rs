@@ -19,9 +19,14 @@ fn check(data: &[u8]) {
         data: data.to_vec(),
     };
     let _ = scene::womd::decode_scenario(path, &record);
-    let prost_ok = scene::womd::proto::Scenario::decode(data).is_ok();
+    let prost = scene::womd::proto::Scenario::decode(data);
     let fault = scene::womd::locate::locate(data);
-    assert_eq!(prost_ok, fault.is_none(), "locator: {fault:?}");
+    assert_eq!(
+        prost.is_ok(),
+        fault.is_none(),
+        "prost: {:?}, locator: {fault:?}",
+        prost.err()
+    );
 }
 
 #[test]
@@ -48,5 +53,17 @@ fn a_varint_overflowing_64_bits_is_a_fault() {
     let fault = scene::womd::locate::locate(&data).expect("a fault");
     assert_eq!(fault.field, "current_time_index");
     assert!(fault.what.contains("overflows"), "{}", fault.what);
+    check(&data);
+}
+
+/// The second finding: a key varint above 32 bits (prost: "invalid key"), which the locator
+/// truncated to a field number and took.
+#[test]
+fn a_key_above_32_bits_is_a_fault() {
+    let data = [0xc2, 0xed, 0xef, 0xff, 0x1a];
+    assert!(scene::womd::proto::Scenario::decode(&data[..]).is_err());
+    let fault = scene::womd::locate::locate(&data).expect("a fault");
+    assert_eq!(fault.offset, 0);
+    assert!(fault.what.contains("out of range"), "{}", fault.what);
     check(&data);
 }

@@ -184,6 +184,14 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
     while pos < b.len() {
         let start = pos;
         let key = varint(b, &mut pos).map_err(|w| fault(start, path.into(), w.into()))?;
+        // Keys are 32-bit (field numbers below 2^29), as prost decodes them.
+        if key > u64::from(u32::MAX) {
+            return Err(fault(
+                start,
+                path.into(),
+                format!("field key {key} out of range"),
+            ));
+        }
         let (number, wire) = ((key >> 3) as u32, (key & 7) as u8);
         let known = schema.iter().find(|x| x.number == number);
         let name = match known {
