@@ -8,6 +8,7 @@
 //! - AV2 ([`av2_metrics`]): minADE_k (both conventions), minFDE_k, MR_k, brier-minFDE_k.
 //! - [`l5kit`]: per-sample minADE/minFDE/NLL of the paper's Table 1 protocol.
 //! - [`mpa`]: MPA confidence rescoring.
+//! - [`nms`]: MTR-style NMS reducing more proposals to the 6 the challenge takes.
 //! - [`submission`]: WOMD submission protos, `.binproto` and `.tar.gz` files; AV2 parquet.
 //! - [`validate`]: the submission validator.
 //! - [`op`]: the official `motion_metrics` op's interface on plain tensors.
@@ -22,6 +23,7 @@ pub mod geometry;
 pub mod ground_truth;
 pub mod l5kit;
 pub mod mpa;
+pub mod nms;
 pub mod op;
 pub mod prediction;
 pub mod report;

@@ -75,8 +75,14 @@ pub struct ModelAConfig {
     pub cross_depth: usize,
     /// CrossTransformer heads (8).
     pub cross_heads: usize,
-    /// Trajectory proposals K (6).
+    /// Trajectory proposals K (6). More than the 6 the challenge takes (the paper's appendix:
+    /// 8 or 16) are reduced to 6 at prediction time, see `nms_dist_m`.
     pub proposals: usize,
+    /// MTR-style NMS on the end points when reducing K > 6 proposals to 6
+    /// (`metrics::nms::mtr_nms`; the reference's `mtr_nms_thresh`, 2.5 m); 0 keeps the 6 most
+    /// confident (top-k). Unused with K <= 6.
+    #[serde(default = "default_nms_dist_m")]
+    pub nms_dist_m: f64,
     /// Prediction horizon H in 10 Hz steps (80).
     pub horizon: usize,
     /// Subsampling r: H/r points at steps r-1, 2r-1, ... (1).
@@ -147,6 +153,11 @@ fn default_geglu_dropout() -> f64 {
     0.2
 }
 
+/// The reference's MTR NMS distance (m).
+fn default_nms_dist_m() -> f64 {
+    2.5
+}
+
 impl ModelAConfig {
     /// The paper / checkpoint configuration (K = 6, H = 80, mean-var projector).
     pub fn paper_a() -> Self {
@@ -170,6 +181,7 @@ impl ModelAConfig {
             cross_depth: 6,
             cross_heads: 8,
             proposals: 6,
+            nms_dist_m: default_nms_dist_m(),
             horizon: 80,
             subsampling: 1,
             pred_3_points: false,
@@ -221,6 +233,7 @@ impl ModelAConfig {
             cross_depth: 1,
             cross_heads: 2,
             proposals: 3,
+            nms_dist_m: default_nms_dist_m(),
             horizon: 10,
             subsampling: 1,
             pred_3_points: false,
@@ -253,6 +266,9 @@ impl ModelAConfig {
         let bad = |m: &str| Err(ModelError::Config(m.to_string()));
         if self.dim == 0 || self.window == 0 || self.proposals == 0 || self.horizon == 0 {
             return bad("dim, window, proposals and horizon must be > 0");
+        }
+        if !(self.nms_dist_m.is_finite() && self.nms_dist_m >= 0.0) {
+            return bad("nms_dist_m must be a finite distance >= 0 (0: top-k)");
         }
         if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
             return bad("subsampling must divide the horizon");
@@ -330,8 +346,12 @@ pub struct ModelBConfig {
     pub latent_self_layers: usize,
     /// Anchor decoder layers (8).
     pub anchor_layers: usize,
-    /// Proposals K (6).
+    /// Proposals K (6). More than 6 are reduced to 6 at prediction time (before MPA), see
+    /// `nms_dist_m`.
     pub proposals: usize,
+    /// MTR-style NMS distance for reducing K > 6 proposals to 6 (2.5 m; 0: top-k).
+    #[serde(default = "default_nms_dist_m")]
+    pub nms_dist_m: f64,
     /// Future steps predicted (80).
     pub horizon: usize,
     /// Prediction subsampling r (predict horizon/r steps, linearly upsampled) (1).
@@ -369,6 +389,7 @@ impl ModelBConfig {
             latent_self_layers: 6,
             anchor_layers: 8,
             proposals: 6,
+            nms_dist_m: default_nms_dist_m(),
             horizon: 80,
             subsampling: 1,
             dropout: default_dropout(),
@@ -399,6 +420,7 @@ impl ModelBConfig {
             latent_self_layers: 1,
             anchor_layers: 1,
             proposals: 3,
+            nms_dist_m: default_nms_dist_m(),
             horizon: 10,
             subsampling: 1,
             dropout: default_dropout(),
@@ -416,6 +438,9 @@ impl ModelBConfig {
         let bad = |m: &str| Err(ModelError::Config(m.to_string()));
         if self.hidden == 0 || self.proposals == 0 || self.horizon == 0 || self.local_window == 0 {
             return bad("hidden, proposals, horizon and local_window must be > 0");
+        }
+        if !(self.nms_dist_m.is_finite() && self.nms_dist_m >= 0.0) {
+            return bad("nms_dist_m must be a finite distance >= 0 (0: top-k)");
         }
         if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
             return bad("subsampling must divide the horizon");

@@ -18,6 +18,10 @@ pub mod model_b;
 pub mod submission;
 pub mod targets;
 
+/// Trajectories per object the WOMD challenge scores (`max_predictions`); networks with more
+/// proposals are reduced to these by `metrics::nms`.
+pub const CHALLENGE_MODES: usize = 6;
+
 pub use constant_velocity::ConstantVelocity;
 pub use error::{PredictError, Result};
 pub use forecast::{AgentForecast, Mode, SceneForecast};

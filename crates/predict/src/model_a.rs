@@ -13,11 +13,11 @@ use model::baseline::BaselineModel;
 use model::{Device, ModelAInputs, RedMotionA};
 use scene::Scenario;
 
-use crate::Predictor;
 use crate::constant_velocity::ConstantVelocity;
 use crate::error::{PredictError, Result};
 use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
 use crate::targets::Target;
+use crate::{CHALLENGE_MODES, Predictor};
 
 /// Variant-A predictor.
 ///
@@ -51,6 +51,15 @@ impl ANetwork {
         match self {
             ANetwork::RedMotion(m) => m.config().horizon,
             ANetwork::Baseline(m) => m.config().horizon,
+        }
+    }
+
+    /// The NMS distance that reduces K > 6 proposals to 6 (the baseline: the reference's
+    /// 2.5 m).
+    fn nms_dist_m(&self) -> f64 {
+        match self {
+            ANetwork::RedMotion(m) => m.config().nms_dist_m,
+            ANetwork::Baseline(_) => 2.5,
         }
     }
 
@@ -174,8 +183,23 @@ impl ModelAPredictor {
     fn forward(&self, samples: &[&ASample]) -> Result<Vec<Vec<Mode>>> {
         let (logits, traj) = self.model.forward(&self.inputs(samples), &self.device)?;
         let [b, k, p, _] = traj.dims();
-        let conf = model::try_to_vec(softmax(logits, 1))?;
-        let traj = model::try_to_vec(traj)?;
+        let mut conf = model::try_to_vec(softmax(logits, 1))?;
+        let mut traj = model::try_to_vec(traj)?;
+        // More proposals than the challenge takes: reduced by the reference's NMS.
+        let k = if k > CHALLENGE_MODES {
+            (conf, traj) = metrics::nms::reduce_proposals(
+                &conf,
+                &traj,
+                b,
+                k,
+                p,
+                CHALLENGE_MODES,
+                self.model.nms_dist_m(),
+            );
+            CHALLENGE_MODES
+        } else {
+            k
+        };
         let (r, horizon) = (self.model.subsampling(), self.model.horizon());
         (0..b)
             .map(|row| {

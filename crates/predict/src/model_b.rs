@@ -13,11 +13,11 @@ use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
 use model::{Device, ModelBInputs, RedMotionB};
 use scene::Scenario;
 
-use crate::Predictor;
 use crate::constant_velocity::ConstantVelocity;
 use crate::error::{PredictError, Result};
 use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
 use crate::targets::Target;
+use crate::{CHALLENGE_MODES, Predictor};
 
 /// Variant-B predictor. The reference picks 8 targets per scene (tracks to predict first); a
 /// requested target that is not among them, or that the network marks invalid, is forecast by
@@ -104,7 +104,7 @@ impl ModelBPredictor {
         let batch = Self::inputs(items).to_batch(c, &self.device)?;
         let out = self.model.forward(&batch);
         let [_, s, nt, k, h, _] = out.pred.dims();
-        let conf = model::try_to_vec(softmax(out.conf_logits, 3))?;
+        let mut conf = model::try_to_vec(softmax(out.conf_logits, 3))?;
         let pred = model::try_to_vec(out.pred)?;
         let a = s * nt;
         // Means (mu_x, mu_y) in the target frame: [A, K, H, 2].
@@ -113,6 +113,15 @@ impl ModelBPredictor {
             mu.push(pred[i * 5]);
             mu.push(pred[i * 5 + 1]);
         }
+        // More proposals than the challenge takes: reduced by the reference's NMS, then MPA
+        // rescores the 6 (hptr `WaymoPostProcessing`'s order).
+        let k = if k > CHALLENGE_MODES {
+            (conf, mu) =
+                metrics::nms::reduce_proposals(&conf, &mu, a, k, h, CHALLENGE_MODES, c.nms_dist_m);
+            CHALLENGE_MODES
+        } else {
+            k
+        };
         let types: Vec<bool> = items
             .iter()
             .flat_map(|i| i.ref_type.iter().copied())

@@ -103,6 +103,61 @@ fn constant_velocity_is_exact_on_a_straight_constant_speed_track() {
     }
 }
 
+/// A network with 16 proposals (the paper's appendix) gives the 6 the challenge takes: by MTR
+/// NMS on the end points (2.5 m), or the top 6 with `nms_dist_m = 0`. With a distance that
+/// covers everything, NMS takes the best one and then the others in score order: the top 6.
+#[test]
+fn sixteen_proposals_are_reduced_to_six_by_nms() {
+    let scenes = scenes(1);
+    let targets = benchmark_targets_of(&scenes).unwrap();
+    let confidences = |nms_dist_m: f64| -> Vec<Vec<f32>> {
+        // The same seed, so the same weights for every distance.
+        let _rng = model::seeded_rng::exclusive();
+        model::cpu().seed(3);
+        let mut c = ModelAConfig::small_a();
+        c.horizon = 80;
+        c.subsampling = 5;
+        c.projector = model::Projector::None;
+        c.proposals = 16;
+        c.nms_dist_m = nms_dist_m;
+        let p = ModelAPredictor::new(
+            RedMotionA::new(&c, &model::cpu()).unwrap(),
+            features::a::tokens::TokenOptions {
+                max_len: 256,
+                ..Default::default()
+            },
+            8,
+            model::cpu(),
+        );
+        let f = p.predict(&scenes, &targets).unwrap();
+        f[0].agents
+            .iter()
+            .filter(|a| a.modes.len() > 1)
+            .map(|a| {
+                assert_eq!(a.modes.len(), 6);
+                assert!(
+                    a.modes
+                        .windows(2)
+                        .all(|w| w[0].confidence >= w[1].confidence)
+                );
+                a.modes.iter().map(|m| m.confidence).collect()
+            })
+            .collect()
+    };
+    let top = confidences(0.0);
+    let nms = confidences(2.5);
+    let everything = confidences(1e9);
+    assert!(!top.is_empty());
+    assert_eq!(everything, top);
+    // An untrained network's end points crowd together: NMS keeps other proposals.
+    assert_ne!(nms, top, "NMS changed nothing on this case");
+    for (n, t) in nms.iter().zip(&top) {
+        assert_eq!(n[0], t[0], "the most confident proposal is always kept");
+        let (sn, st): (f32, f32) = (n.iter().sum(), t.iter().sum());
+        assert!(sn <= st + 1e-6, "top-k keeps the most confidence");
+    }
+}
+
 #[test]
 fn model_a_forecasts_every_target_in_the_world_frame() {
     let scenes = scenes(2);

@@ -504,6 +504,7 @@ impl TrainConfig {
             latent_self_layers: 1,
             anchor_layers: 2,
             proposals: 6,
+            nms_dist_m: 2.5,
             horizon: 80,
             subsampling: 5,
             // A network this small, trained for minutes, does not overfit: dropout only
