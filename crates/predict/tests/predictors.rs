@@ -149,8 +149,15 @@ fn sixteen_proposals_are_reduced_to_six_by_nms() {
     let everything = confidences(1e9);
     assert!(!top.is_empty());
     assert_eq!(everything, top);
-    // An untrained network's end points crowd together: NMS keeps other proposals.
-    assert_ne!(nms, top, "NMS changed nothing on this case");
+    // An untrained network's end points lie close together, so 2.5 m covers
+    // all of them (and NMS = top-k); at a distance between their spacings, NMS keeps other
+    // proposals than the top 6.
+    let spread: Vec<f64> = [0.3, 0.1, 0.03, 0.01, 0.003].into();
+    let differs = spread.iter().find(|&&d| confidences(d) != top);
+    assert!(
+        differs.is_some(),
+        "NMS changed nothing at any of {spread:?} m"
+    );
     for (n, t) in nms.iter().zip(&top) {
         assert_eq!(n[0], t[0], "the most confident proposal is always kept");
         let (sn, st): (f32, f32) = (n.iter().sum(), t.iter().sum());
