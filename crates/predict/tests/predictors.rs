@@ -350,3 +350,23 @@ fn model_b_forecasts_every_target_and_its_submission_validates() {
     );
     assert_eq!(report.errors().count(), 0, "{report:?}");
 }
+
+/// Variant B with 8 proposals: reduced to 6 by NMS before MPA rescoring, so every forecast
+/// has 6 modes whose rescored confidences still sum to 1.
+#[test]
+fn model_b_with_eight_proposals_forecasts_six_modes() {
+    let scenes = scenes(1);
+    let mut c = model::ModelBConfig::small_b();
+    c.horizon = 80;
+    c.proposals = 8;
+    let net = model::RedMotionB::new(&c, &model::cpu()).expect("model B");
+    let p = predict::ModelBPredictor::new(net, 2, true, model::cpu());
+    let targets = benchmark_targets_of(&scenes).unwrap();
+    let f = p.predict(&scenes, &targets).unwrap();
+    assert!(!f[0].agents.is_empty());
+    for a in &f[0].agents {
+        assert_eq!(a.modes.len(), 6);
+        let sum: f32 = a.modes.iter().map(|m| m.confidence).sum();
+        assert!((sum - 1.0).abs() < 1e-3, "{sum}");
+    }
+}
