@@ -16,6 +16,8 @@ enum Kind {
     Fixed32,
     /// string (UTF-8 checked, as prost checks it).
     Text,
+    /// bytes.
+    Raw,
 }
 
 #[derive(Clone, Copy)]
@@ -44,7 +46,7 @@ const fn r(number: u32, name: &'static str, kind: Kind) -> Field {
     }
 }
 
-use Kind::{Fixed32, Fixed64, Message, Text, Varint};
+use Kind::{Fixed32, Fixed64, Message, Raw, Text, Varint};
 
 const MAP_POINT: &[Field] = &[f(1, "x", Fixed64), f(2, "y", Fixed64), f(3, "z", Fixed64)];
 const OBJECT_STATE: &[Field] = &[
@@ -122,6 +124,19 @@ const SCENARIO: &[Field] = &[
     r(11, "tracks_to_predict", Message(REQUIRED_PREDICTION)),
 ];
 
+// tf.train.Example (WOMD v1.0): a map<string, Feature> is a repeated entry {key, value}.
+const BYTES_LIST: &[Field] = &[r(1, "value", Raw)];
+const FLOAT_LIST: &[Field] = &[r(1, "value", Fixed32)];
+const INT64_LIST: &[Field] = &[r(1, "value", Varint)];
+const FEATURE: &[Field] = &[
+    f(1, "bytes_list", Message(BYTES_LIST)),
+    f(2, "float_list", Message(FLOAT_LIST)),
+    f(3, "int64_list", Message(INT64_LIST)),
+];
+const FEATURE_ENTRY: &[Field] = &[f(1, "key", Text), f(2, "value", Message(FEATURE))];
+const FEATURES: &[Field] = &[r(1, "feature", Message(FEATURE_ENTRY))];
+const EXAMPLE: &[Field] = &[f(1, "features", Message(FEATURES))];
+
 /// The first fault of a record that does not decode.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Fault {
@@ -137,6 +152,11 @@ pub struct Fault {
 /// sound (then whatever rejects it is about values, not structure).
 pub fn locate(bytes: &[u8]) -> Option<Fault> {
     walk(bytes, 0, SCENARIO, "").err()
+}
+
+/// [`locate`] for a serialized `tf.train.Example` (WOMD v1.0 records).
+pub fn locate_example(bytes: &[u8]) -> Option<Fault> {
+    walk(bytes, 0, EXAMPLE, "").err()
 }
 
 const VARINT: u8 = 0;
@@ -216,7 +236,7 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
         }
         if let Some(x) = known {
             let expected: &[u8] = match (x.kind, x.repeated) {
-                (Message(_) | Text, _) => &[LEN],
+                (Message(_) | Text | Raw, _) => &[LEN],
                 (Varint, false) => &[VARINT],
                 (Fixed64, false) => &[I64],
                 (Fixed32, false) => &[I32],
@@ -352,6 +372,26 @@ mod tests {
             ..Default::default()
         };
         s.encode_to_vec()
+    }
+
+    /// tf.Example: a map entry's value with a damaged float list is named by entry index.
+    #[test]
+    fn a_damaged_example_is_located() {
+        use crate::womd::tf_example::{ExampleScene, FeatureValues};
+        let mut features = std::collections::BTreeMap::new();
+        features.insert("a".to_string(), FeatureValues::Float(vec![1.0, 2.0]));
+        features.insert("b".to_string(), FeatureValues::Int64(vec![3]));
+        features.insert(
+            "scenario/id".to_string(),
+            FeatureValues::Bytes(vec![b"x".to_vec()]),
+        );
+        let good = ExampleScene::from_features(features).unwrap().encode();
+        assert_eq!(locate_example(&good), None);
+        let cut = &good[..good.len() - 1];
+        let fault = locate_example(cut).expect("a fault");
+        // Entries in key order: a, b, scenario/id; the cut is in the last one.
+        assert!(fault.field.starts_with("features"), "{fault:?}");
+        assert!(fault.what.contains("bytes left"), "{fault:?}");
     }
 
     #[test]

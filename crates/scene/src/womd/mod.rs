@@ -70,7 +70,16 @@ fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
 /// file (the record's payload starts 12 bytes after its frame), from [`locate::locate`]; the
 /// decoder's own words when the wire format is sound.
 pub fn fault_text(record: &Record, decoder_error: &str) -> String {
-    match locate::locate(&record.data) {
+    fault_text_with(record, decoder_error, locate::locate)
+}
+
+/// [`fault_text`] with another schema's locator ([`locate::locate_example`]).
+pub fn fault_text_with(
+    record: &Record,
+    decoder_error: &str,
+    locate: fn(&[u8]) -> Option<locate::Fault>,
+) -> String {
+    match locate(&record.data) {
         Some(fault) => {
             let byte = record.offset + 12 + fault.offset as u64;
             if fault.field.is_empty() {

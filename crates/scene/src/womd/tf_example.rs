@@ -112,7 +112,7 @@ impl ExampleScene {
             record: record.index,
             offset: record.offset,
             message: "tf.train.Example",
-            detail: e.to_string(),
+            detail: super::fault_text_with(record, &e.to_string(), super::locate::locate_example),
         })?;
         let mut features = BTreeMap::new();
         for (key, f) in ex.features.unwrap_or_default().feature {
