@@ -21,6 +21,8 @@ pub enum Av2Error {
         source: parquet::errors::ParquetError,
     },
     /// Decoding the parquet columns into arrow arrays failed.
+    #[error("{path}: not a readable parquet file: {what}")]
+    ParquetLayout { path: PathBuf, what: String },
     #[error("{path}: decoding parquet data failed: {source}")]
     Arrow {
         path: PathBuf,

@@ -69,7 +69,14 @@ pub(crate) fn read_track_table<R: ChunkReader + 'static>(
         path: path.to_path_buf(),
         source,
     };
+    let file_len = reader.len();
     let builder = ParquetRecordBatchReaderBuilder::try_new(reader).map_err(parquet_err)?;
+    crate::parquet_layout::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
+        Av2Error::ParquetLayout {
+            path: path.to_path_buf(),
+            what,
+        }
+    })?;
     let schema = builder.schema().clone();
     let mut wanted = Vec::new();
     for (name, expected) in REQUIRED_COLUMNS.iter().chain(OPTIONAL_COLUMNS.iter()) {

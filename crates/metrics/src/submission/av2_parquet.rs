@@ -180,8 +180,14 @@ pub fn read_av2_submission_bytes(
     path: &Path,
     bytes: bytes::Bytes,
 ) -> Result<Vec<Av2SubmissionRow>> {
-    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes)
-        .and_then(|b| b.build())
+    let file_len = bytes.len() as u64;
+    let builder = ParquetRecordBatchReaderBuilder::try_new(bytes)
+        .map_err(|e| MetricsError::bad_file(path, format!("not a readable parquet file: {e}")))?;
+    av2::parquet_layout::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
+        MetricsError::bad_file(path, format!("not a readable parquet file: {what}"))
+    })?;
+    let reader = builder
+        .build()
         .map_err(|e| MetricsError::bad_file(path, format!("not a readable parquet file: {e}")))?;
     let mut rows = Vec::new();
     for batch in reader {

@@ -301,7 +301,7 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
                         } else {
                             4
                         };
-                        if body.len() % n != 0 {
+                        if !body.len().is_multiple_of(n) {
                             return Err(fault(
                                 start,
                                 name,
