@@ -40,14 +40,14 @@ pub fn mtr_nms(end_points: &[[f64; 2]], scores: &[f32], dist: f64, keep: usize) 
             }
         }
         out.push(order[cur]);
-        for j in 0..n {
+        for (j, v) in value.iter_mut().enumerate() {
             if covers(cur, j) {
-                value[j] *= 0.0;
+                *v *= 0.0;
             }
         }
         taken[cur] = -1.0;
-        for j in 0..n {
-            value[j] += taken[j];
+        for (v, t) in value.iter_mut().zip(&taken) {
+            *v += t;
         }
     }
     out
