@@ -67,3 +67,19 @@ fn a_key_above_32_bits_is_a_fault() {
     assert!(fault.what.contains("out of range"), "{}", fault.what);
     check(&data);
 }
+
+/// The third finding: an unknown field of group wire type inside a track, which prost skips up
+/// to its end tag, and the locator called a fault.
+#[test]
+fn an_unknown_group_is_skipped_as_prost_skips_it() {
+    // tracks { <field 4> start-group ... <field 4> end-group }
+    let data = [0x12, 0x04, 0x23, 0x08, 0x01, 0x24];
+    assert!(scene::womd::proto::Scenario::decode(&data[..]).is_ok());
+    assert_eq!(scene::womd::locate::locate(&data), None);
+    // A group that ends with another field's end tag, or an end tag alone, is a fault.
+    for bad in [&[0x12, 0x02, 0x23, 0x2c][..], &[0x12, 0x01, 0x24][..]] {
+        assert!(scene::womd::proto::Scenario::decode(bad).is_err());
+        assert!(scene::womd::locate::locate(bad).is_some());
+    }
+    check(&data);
+}

@@ -151,12 +151,12 @@ pub struct Fault {
 /// The first fault of the serialized `Scenario` in `bytes`, or `None` when its wire format is
 /// sound (then whatever rejects it is about values, not structure).
 pub fn locate(bytes: &[u8]) -> Option<Fault> {
-    walk(bytes, 0, SCENARIO, "").err()
+    walk(bytes, 0, SCENARIO, "", RECURSION_LIMIT).err()
 }
 
 /// [`locate`] for a serialized `tf.train.Example` (WOMD v1.0 records).
 pub fn locate_example(bytes: &[u8]) -> Option<Fault> {
-    walk(bytes, 0, EXAMPLE, "").err()
+    walk(bytes, 0, EXAMPLE, "", RECURSION_LIMIT).err()
 }
 
 const VARINT: u8 = 0;
@@ -192,8 +192,12 @@ fn join(path: &str, name: &str) -> String {
     }
 }
 
-/// Checks the message `b` (at `base` within the record) against `schema`.
-fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault> {
+/// prost's recursion limit: nested messages and groups below the top-level message.
+const RECURSION_LIMIT: u32 = 100;
+
+/// Checks the message `b` (at `base` within the record) against `schema`; `budget` is what is
+/// left of prost's recursion limit at this message.
+fn walk(b: &[u8], base: usize, schema: &[Field], path: &str, budget: u32) -> Result<(), Fault> {
     let mut pos = 0;
     let mut seen: Vec<(u32, usize)> = Vec::new();
     let fault = |at: usize, field: String, what: String| Fault {
@@ -253,6 +257,11 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
                 ));
             }
         }
+        if known.is_none() {
+            // Skipped as prost skips unknown fields (groups included).
+            skip_unknown(b, &mut pos, number, wire, budget).map_err(|w| fault(start, name, w))?;
+            continue;
+        }
         match wire {
             VARINT => {
                 varint(b, &mut pos).map_err(|w| fault(start, name.clone(), w.into()))?;
@@ -283,7 +292,12 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
                 }
                 let body = &b[pos..pos + len as usize];
                 match known.map(|x| x.kind) {
-                    Some(Message(inner)) => walk(body, base + pos, inner, &name)?,
+                    Some(Message(inner)) => {
+                        if budget == 0 {
+                            return Err(fault(start, name, too_deep()));
+                        }
+                        walk(body, base + pos, inner, &name, budget - 1)?
+                    }
                     Some(Text) if std::str::from_utf8(body).is_err() => {
                         return Err(fault(start, name, "a string that is not UTF-8".into()));
                     }
@@ -313,16 +327,69 @@ fn walk(b: &[u8], base: usize, schema: &[Field], path: &str) -> Result<(), Fault
                 }
                 pos += len as usize;
             }
-            3 | 4 => {
-                return Err(fault(
-                    start,
-                    name,
-                    format!("group wire type {wire} (not used by WOMD)"),
-                ));
-            }
+            // (Known fields with a group wire type failed the wire-type check above.)
             _ => return Err(fault(start, name, format!("invalid wire type {wire}"))),
         }
     }
+    Ok(())
+}
+
+fn too_deep() -> String {
+    format!("nested more than {RECURSION_LIMIT} levels deep (the decoder's recursion limit)")
+}
+
+/// Steps over an unknown field whose key was just read, as prost's `skip_field` does: any
+/// wire type but a stray end-group tag, groups up to their matching end tag.
+fn skip_unknown(
+    b: &[u8],
+    pos: &mut usize,
+    number: u32,
+    wire: u8,
+    budget: u32,
+) -> Result<(), String> {
+    if budget == 0 {
+        return Err(too_deep());
+    }
+    let n = match wire {
+        VARINT => {
+            varint(b, pos)?;
+            0
+        }
+        I64 => 8,
+        I32 => 4,
+        LEN => varint(b, pos)?,
+        3 => loop {
+            let key = varint(b, pos)?;
+            if key > u64::from(u32::MAX) {
+                return Err(format!("field key {key} out of range inside a group"));
+            }
+            let (inner, inner_wire) = ((key >> 3) as u32, (key & 7) as u8);
+            if inner_wire > 5 {
+                return Err(format!("invalid wire type {inner_wire} inside a group"));
+            }
+            if inner == 0 {
+                return Err("field number 0 inside a group".into());
+            }
+            if inner_wire == 4 {
+                if inner != number {
+                    return Err(format!(
+                        "the group of field {number} ends with the end tag of field {inner}"
+                    ));
+                }
+                break 0;
+            }
+            skip_unknown(b, pos, inner, inner_wire, budget - 1)?;
+        },
+        4 => return Err("an end-group tag without its start".into()),
+        _ => return Err(format!("invalid wire type {wire}")),
+    };
+    if n > (b.len() - *pos) as u64 {
+        return Err(format!(
+            "length {n}, but {} bytes left in the message",
+            b.len() - *pos
+        ));
+    }
+    *pos += n as usize;
     Ok(())
 }
 
