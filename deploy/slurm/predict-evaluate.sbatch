@@ -23,7 +23,10 @@ set -euo pipefail
 REDMOTION=${REDMOTION:-redmotion}
 export RAYON_NUM_THREADS=${SLURM_CPUS_PER_TASK:-8}
 mkdir -p "$OUT"
-suffix=$(printf '%05d-of-%05d' "$((SLURM_ARRAY_TASK_ID - ${SLURM_ARRAY_TASK_MIN:-0}))" "$SLURM_ARRAY_TASK_COUNT")
+# The shard redmotion picks from the array variables (task ids MIN, MIN+STEP, ...), for the
+# name of the file `predict` writes.
+shard=$(( (SLURM_ARRAY_TASK_ID - ${SLURM_ARRAY_TASK_MIN:-0}) / ${SLURM_ARRAY_TASK_STEP:-1} ))
+suffix=$(printf '%05d-of-%05d' "$shard" "$SLURM_ARRAY_TASK_COUNT")
 
 "$REDMOTION" predict --checkpoint "$CHECKPOINT" ${MODEL:+--model "$MODEL"} --data "$DATA" \
     --out "$OUT/preds.binproto" --account "$ACCOUNT" --affiliation "$AFFILIATION" \
