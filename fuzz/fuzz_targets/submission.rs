@@ -7,7 +7,20 @@ use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
 
-fuzz_target!(|data: &[u8]| {
+/// Panics inside the parquet crate are caught by the readers (`av2::parquet_guard`) and turned
+/// into errors; libFuzzer's hook would still abort on them, so they pass here. A panic anywhere
+/// else still aborts, as a finding.
+fn tolerate_caught_parquet_panics() {
+    let abort = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if info.location().is_some_and(|l| l.file().contains("/parquet-")) {
+            return;
+        }
+        abort(info);
+    }));
+}
+
+fuzz_target!(init: tolerate_caught_parquet_panics(), |data: &[u8]| {
     let config = metrics::MotionMetricsConfig::challenge();
     if let Ok(loaded) =
         metrics::submission::womd_file::read_submission_bytes(Path::new("<fuzz>"), data)

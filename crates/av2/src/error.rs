@@ -21,6 +21,7 @@ pub enum Av2Error {
         source: parquet::errors::ParquetError,
     },
     /// Decoding the parquet columns into arrow arrays failed.
+    /// A malformed parquet file that the parquet crate would panic on (see `parquet_guard`).
     #[error("{path}: not a readable parquet file: {what}")]
     ParquetLayout { path: PathBuf, what: String },
     #[error("{path}: decoding parquet data failed: {source}")]

@@ -21,7 +21,7 @@ pub mod error;
 pub mod ids;
 pub mod map;
 pub mod map_json;
-pub mod parquet_layout;
+pub mod parquet_guard;
 pub mod reader;
 pub mod schema;
 mod tracks;

@@ -60,8 +60,21 @@ struct ScenarioCols {
 /// Rows per arrow batch: the real files have ~2,500 rows, so one batch holds a whole scenario.
 const BATCH_ROWS: usize = 1 << 16;
 
-/// Decode a scenario parquet held by `reader`; `path` is used in error messages only.
+/// Decode a scenario parquet held by `reader`; `path` is used in error messages only. A panic
+/// of the parquet decoder on a malformed file is an error ([`crate::parquet_guard`]).
 pub(crate) fn read_track_table<R: ChunkReader + 'static>(
+    reader: R,
+    path: &Path,
+) -> Result<TrackTable> {
+    crate::parquet_guard::without_panics(|| read_track_table_unguarded(reader, path)).map_err(
+        |what| Av2Error::ParquetLayout {
+            path: path.to_path_buf(),
+            what,
+        },
+    )?
+}
+
+fn read_track_table_unguarded<R: ChunkReader + 'static>(
     reader: R,
     path: &Path,
 ) -> Result<TrackTable> {
@@ -71,7 +84,7 @@ pub(crate) fn read_track_table<R: ChunkReader + 'static>(
     };
     let file_len = reader.len();
     let builder = ParquetRecordBatchReaderBuilder::try_new(reader).map_err(parquet_err)?;
-    crate::parquet_layout::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
+    crate::parquet_guard::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
         Av2Error::ParquetLayout {
             path: path.to_path_buf(),
             what,

@@ -176,14 +176,21 @@ pub fn read_av2_submission(path: &Path) -> Result<Vec<Av2SubmissionRow>> {
 }
 
 /// [`read_av2_submission`] of a file's contents; `path` names the source in errors.
+/// A panic of the parquet decoder on a malformed file is an error (`av2::parquet_guard`).
 pub fn read_av2_submission_bytes(
     path: &Path,
     bytes: bytes::Bytes,
 ) -> Result<Vec<Av2SubmissionRow>> {
+    av2::parquet_guard::without_panics(|| read_unguarded(path, bytes)).map_err(|what| {
+        MetricsError::bad_file(path, format!("not a readable parquet file: {what}"))
+    })?
+}
+
+fn read_unguarded(path: &Path, bytes: bytes::Bytes) -> Result<Vec<Av2SubmissionRow>> {
     let file_len = bytes.len() as u64;
     let builder = ParquetRecordBatchReaderBuilder::try_new(bytes)
         .map_err(|e| MetricsError::bad_file(path, format!("not a readable parquet file: {e}")))?;
-    av2::parquet_layout::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
+    av2::parquet_guard::check_column_chunks(builder.metadata(), file_len).map_err(|what| {
         MetricsError::bad_file(path, format!("not a readable parquet file: {what}"))
     })?;
     let reader = builder
