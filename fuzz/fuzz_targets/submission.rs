@@ -7,20 +7,10 @@ use std::path::Path;
 
 use libfuzzer_sys::fuzz_target;
 
-/// Panics inside the parquet crate are caught by the readers (`av2::parquet_guard`) and turned
-/// into errors; libFuzzer's hook would still abort on them, so they pass here. A panic anywhere
-/// else still aborts, as a finding.
-fn tolerate_caught_parquet_panics() {
-    let abort = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        if info.location().is_some_and(|l| l.file().contains("/parquet-")) {
-            return;
-        }
-        abort(info);
-    }));
-}
+#[path = "parquet_panics.rs"]
+mod parquet_panics;
 
-fuzz_target!(init: tolerate_caught_parquet_panics(), |data: &[u8]| {
+fuzz_target!(init: parquet_panics::tolerate_caught_parquet_panics(), |data: &[u8]| {
     let config = metrics::MotionMetricsConfig::challenge();
     if let Ok(loaded) =
         metrics::submission::womd_file::read_submission_bytes(Path::new("<fuzz>"), data)

@@ -51,15 +51,9 @@ pub fn already_done(command: &str, shard: Shard, output: &Path) -> bool {
 /// rename is atomic), with the same extensions (so that writers that go by the extension still
 /// pick the right format).
 pub fn temporary_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let (stem, ext) = match name.find('.') {
-        Some(0) | None => (name.as_str(), ""),
-        Some(i) => (&name[..i], &name[i..]),
-    };
-    path.with_file_name(format!(".{stem}.partial-{}{ext}", std::process::id()))
+    scene::shard::rename_keeping_extensions(path, |stem, ext| {
+        format!(".{stem}.partial-{}{ext}", std::process::id())
+    })
 }
 
 /// Writes `path` through `write` on a temporary path, then [`commit`]s it. On any error the

@@ -296,9 +296,9 @@ impl WomdPartial {
         let first = parts
             .next()
             .ok_or_else(|| MetricsError::invalid("no partial evaluation to merge"))?;
+        let mut coverage = Coverage::default();
+        coverage.add(first.shard, first.evaluated, first.unmatched)?;
         let mut acc = first.accumulator;
-        let mut evaluated: HashSet<String> = first.evaluated.into_iter().collect();
-        let mut unmatched = first.unmatched;
         for p in parts {
             if !acc.can_merge(&p.accumulator) {
                 return Err(MetricsError::invalid(format!(
@@ -307,29 +307,54 @@ impl WomdPartial {
                 )));
             }
             acc.merge(&p.accumulator);
-            for id in p.evaluated {
-                if !evaluated.insert(id.clone()) {
-                    return Err(MetricsError::Prediction {
-                        scenario_id: id,
-                        object_id: None,
-                        what: format!(
-                            "evaluated by two shards (shard {} among them): the shards overlap",
-                            p.shard
-                        ),
-                    });
-                }
-            }
-            unmatched.extend(p.unmatched);
+            coverage.add(p.shard, p.evaluated, p.unmatched)?;
         }
-        unmatched.sort();
-        if let Some(id) = unmatched.into_iter().find(|id| !evaluated.contains(id)) {
-            return Err(MetricsError::Prediction {
+        coverage.check("scenario of the predictions is not in the ground truth")?;
+        Ok(WomdReport::from_accumulator(&acc))
+    }
+}
+
+/// Which scenarios of a submission the merged parts of an evaluation found in their ground
+/// truth: each at most once, and every one in some part.
+#[derive(Default)]
+struct Coverage {
+    evaluated: HashSet<String>,
+    unmatched: Vec<String>,
+}
+
+impl Coverage {
+    /// Adds one part's scenarios; a scenario already evaluated by another part is an error.
+    fn add(&mut self, shard: Shard, evaluated: Vec<String>, unmatched: Vec<String>) -> Result<()> {
+        for id in evaluated {
+            if !self.evaluated.insert(id.clone()) {
+                return Err(MetricsError::Prediction {
+                    scenario_id: id,
+                    object_id: None,
+                    what: format!(
+                        "evaluated by two shards (shard {shard} among them): the shards overlap"
+                    ),
+                });
+            }
+        }
+        self.unmatched.extend(unmatched);
+        Ok(())
+    }
+
+    /// The first scenario (in id order) that no part found is an error saying `what`.
+    fn check(mut self, what: &str) -> Result<()> {
+        self.unmatched.sort();
+        match self
+            .unmatched
+            .into_iter()
+            .find(|id| !self.evaluated.contains(id))
+        {
+            Some(id) => Err(MetricsError::Prediction {
                 scenario_id: id,
                 object_id: None,
-                what: "scenario of the predictions is not in the ground truth".into(),
-            });
+                what: what.into(),
+            }),
+            None => Ok(()),
         }
-        Ok(WomdReport::from_accumulator(&acc))
     }
 }
 
@@ -597,33 +622,13 @@ impl Av2Partial {
         if parts.is_empty() {
             return Err(MetricsError::invalid("no partial evaluation to merge"));
         }
-        let mut evaluated = HashSet::new();
-        let mut unmatched = Vec::new();
+        let mut coverage = Coverage::default();
         let mut rows = Vec::new();
         for p in parts {
-            for id in p.evaluated {
-                if !evaluated.insert(id.clone()) {
-                    return Err(MetricsError::Prediction {
-                        scenario_id: id,
-                        object_id: None,
-                        what: format!(
-                            "evaluated by two shards (shard {} among them): the shards overlap",
-                            p.shard
-                        ),
-                    });
-                }
-            }
-            unmatched.extend(p.unmatched);
+            coverage.add(p.shard, p.evaluated, p.unmatched)?;
             rows.extend(p.per_scenario);
         }
-        unmatched.sort();
-        if let Some(id) = unmatched.into_iter().find(|id| !evaluated.contains(id)) {
-            return Err(MetricsError::Prediction {
-                scenario_id: id,
-                object_id: None,
-                what: "scenario of the submission is not in the ground truth".into(),
-            });
-        }
+        coverage.check("scenario of the submission is not in the ground truth")?;
         Ok(Av2Report::from_scenarios(rows))
     }
 }

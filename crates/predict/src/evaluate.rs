@@ -149,7 +149,6 @@ impl EvaluationState {
 /// The kind of metrics is fixed by the first chunk: AV2 metrics when its scenes are AV2 scenes,
 /// WOMD metrics otherwise; a later chunk of the other kind is an error.
 pub struct Evaluator {
-    config: MotionMetricsConfig,
     state: EvaluationState,
     keep_forecasts: bool,
     forecasts: Vec<SceneForecast>,
@@ -160,7 +159,6 @@ impl Evaluator {
     pub fn new(config: &MotionMetricsConfig, keep_forecasts: bool) -> Result<Self> {
         config.validate()?;
         Ok(Self {
-            config: config.clone(),
             state: EvaluationState::new(config),
             keep_forecasts,
             forecasts: Vec::new(),
@@ -206,7 +204,7 @@ impl Evaluator {
             self.state.av2.extend(r.per_scenario);
         } else {
             for (s, f) in scenes.iter().zip(&forecasts) {
-                let p = f.to_womd(&self.config)?;
+                let p = f.to_womd(&self.state.womd.config)?;
                 self.state
                     .womd
                     .add_scenario(&GtScenario::from_scene(s), &p)?;

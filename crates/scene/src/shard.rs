@@ -191,17 +191,26 @@ impl Shard {
         if self.is_whole() {
             return path.to_path_buf();
         }
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        // Keep multi-part extensions (".tar.gz") at the end.
-        let (stem, ext) = match name.find('.') {
-            Some(0) | None => (name.as_str(), ""),
-            Some(i) => (&name[..i], &name[i..]),
-        };
-        path.with_file_name(format!("{stem}-{}{ext}", self.suffix()))
+        rename_keeping_extensions(path, |stem, ext| format!("{stem}-{}{ext}", self.suffix()))
     }
+}
+
+/// `path` with its file name made by `name(stem, extensions)`, where the extensions are
+/// everything from the first dot (`preds.tar.gz` -> `preds`, `.tar.gz`), so that multi-part
+/// extensions, which writers go by, stay at the end.
+pub fn rename_keeping_extensions(
+    path: &Path,
+    name: impl FnOnce(&str, &str) -> String,
+) -> std::path::PathBuf {
+    let file = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let (stem, ext) = match file.find('.') {
+        Some(0) | None => (file.as_str(), ""),
+        Some(i) => (&file[..i], &file[i..]),
+    };
+    path.with_file_name(name(stem, ext))
 }
 
 impl fmt::Display for Shard {
