@@ -27,15 +27,14 @@ fn close(a: &serde_json::Value, b: &serde_json::Value) {
     assert_eq!(a["counts"], b["counts"]);
 }
 
-#[test]
-fn demo_then_eval_then_predict() {
-    let out = testdata::temp_dir("cli-demo");
+/// A tiny demo into `out`; returns its stdout.
+fn tiny_demo(out: &std::path::Path) -> String {
     let run = redmotion()
         .args(["demo", "--out"])
-        .arg(&out)
+        .arg(out)
         .args([
-            "--minutes",
-            "0.05",
+            "--steps",
+            "4",
             "--train-scenes",
             "6",
             "--val-scenes",
@@ -45,30 +44,85 @@ fn demo_then_eval_then_predict() {
             "--render",
             "1",
             "--set",
-            "limits.max_steps=4",
-            "--set",
             "validation.every_steps=2",
             "--set",
             "checkpoint.every_steps=2",
         ])
         .assert()
         .success();
-    let text = String::from_utf8(run.get_output().stdout.clone()).unwrap();
+    String::from_utf8(run.get_output().stdout.clone()).unwrap()
+}
+
+/// A report without what may differ between two runs of the same arguments: its timing and
+/// the output folder's name.
+fn reproducible_part(out: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(out.join("report.json")).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&text.replace(out.to_str().unwrap(), "OUT")).unwrap();
+    v.as_object_mut().unwrap().remove("timing");
+    v
+}
+
+#[test]
+fn demo_then_eval_then_predict() {
+    let out = testdata::temp_dir("cli-demo");
+    let text = tiny_demo(&out);
     assert!(
-        text.contains("minADE ratio model / constant velocity"),
+        text.contains("K = 6 minADE ratio model / kinematic baseline"),
         "{text}"
     );
+    assert!(text.contains("kinematic, 6 modes"), "{text}");
 
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    let model = report["model"]["min_ade"].as_f64().unwrap();
-    let cv = report["constant_velocity"]["min_ade"].as_f64().unwrap();
-    let ratio = report["ratio"].as_f64().unwrap();
-    assert!(model > 0.0 && cv > 0.0, "{report}");
-    assert!((ratio - model / cv).abs() < 1e-12);
-    assert_eq!(report["learned"].as_bool().unwrap(), ratio <= 0.7);
+    let value = |who: &str, key: &str| report[who][key].as_f64().unwrap();
+    for who in ["model", "constant_velocity", "multimodal_baseline"] {
+        for key in [
+            "min_ade",
+            "min_fde",
+            "miss_rate",
+            "map",
+            "soft_map",
+            "top1_min_ade",
+            "top1_min_fde",
+        ] {
+            assert!(value(who, key).is_finite(), "{who}.{key}: {report}");
+        }
+    }
+    let (model, kinematic) = (
+        value("model", "min_ade"),
+        value("multimodal_baseline", "min_ade"),
+    );
+    let ratio = report["min_ade_ratio_to_multimodal"].as_f64().unwrap();
+    assert!(model > 0.0 && kinematic > 0.0, "{report}");
+    assert!((ratio - model / kinematic).abs() < 1e-12);
+    let top1_below = value("model", "top1_min_ade") < value("constant_velocity", "min_ade");
+    assert_eq!(
+        report["top1_min_ade_below_constant_velocity"].as_bool(),
+        Some(top1_below)
+    );
+    assert_eq!(
+        report["learned"].as_bool().unwrap(),
+        ratio <= 0.7 && top1_below
+    );
+    // One mode: K = 1 is K = 6. The kinematic baseline's most confident mode is constant
+    // velocity, and its six modes can only do better than that one.
+    let cv = value("constant_velocity", "min_ade");
+    assert_eq!(value("constant_velocity", "top1_min_ade"), cv);
+    assert!((value("multimodal_baseline", "top1_min_ade") - cv).abs() < 1e-9);
+    assert!(kinematic < cv, "{report}");
+    assert_eq!(
+        report["multimodal_baseline"]["metrics"]["counts"]["max_trajectories_per_object"],
+        6
+    );
     assert_eq!(report["synthetic_world"]["heldout_scenes"], 3);
-    assert!(report["training"]["steps"].as_u64().unwrap() >= 1);
+    assert_eq!(report["training"]["steps"], 4);
+    assert_eq!(report["training"]["reproducible"], true);
+
+    // The same arguments give the same report (a step budget, seeded everything).
+    let again = testdata::temp_dir("cli-demo-again");
+    tiny_demo(&again);
+    assert_eq!(reproducible_part(&out), reproducible_part(&again));
     let pictures = report["renders"].as_array().unwrap();
     assert_eq!(pictures.len(), 1);
     let png = std::fs::read(pictures[0].as_str().unwrap()).unwrap();

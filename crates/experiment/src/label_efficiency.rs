@@ -3,10 +3,16 @@
 //! For every method and replica: pre-train on 100 % of the training scenes (no future
 //! trajectories), then fine-tune a fresh network initialised from it (every weight but the
 //! motion head) on the deterministic 12.5 % scene subset, and evaluate the final network on a
-//! held-out split: minADE and minFDE over the 3 s and the 5 s horizon (L5Kit, agent frame),
-//! each averaged over the two horizons as Table 1 does. Methods without pre-training fine-tune
-//! from a random initialisation. Replicas differ in the seed of initialisation, data order,
-//! dropout and augmentation; the scenes are the same.
+//! held-out split with Table 1's protocol (`train::validate::ValMetrics::min_ade_3s`): L5Kit
+//! minADE and minFDE at the predicted points up to 3 s and up to 5 s against the ground truth
+//! at those steps (no upsampling), averaged per class (vehicle, pedestrian, cyclist), then
+//! over the classes, then over the two horizons. Methods without pre-training fine-tune from a
+//! random initialisation. Replicas differ in the seed of initialisation, data order, dropout
+//! and augmentation; the scenes are the same.
+//!
+//! Splits: scenes `0..test` are held out, the next `val` validate, the training scenes come
+//! after them, so no two splits share a scene whatever the sizes, and the held-out split does
+//! not change with `train_scenes`.
 //!
 //! Layout of `out`: `runs/<method>/r<k>/{pretrain,finetune}` (ordinary run folders),
 //! `runs/<method>/r<k>/result.json` (the replica's numbers; an existing one is reused, so an
@@ -20,7 +26,8 @@ use model::baseline::{BaselineConfig, BaselinePretrain};
 use model::{ModelConfig, Projector};
 use serde::{Deserialize, Serialize};
 use train::config::{Objective, Targets};
-use train::data::{ARow, DataSource, synthetic_rows};
+use features::stream::ABatch;
+use train::data::{DataSource, synthetic_rows};
 use train::net::Net;
 use train::{LoadedModel, RunOptions, TrainConfig, TrainData};
 
@@ -306,6 +313,10 @@ pub struct ReplicaResult {
     pub min_fde: f64,
     /// The four values behind them: minADE 3 s, minADE 5 s, minFDE 3 s, minFDE 5 s.
     pub at_3s_5s: [f64; 4],
+    /// The same four per class (vehicle, pedestrian, cyclist; NaN, written `null`, where a
+    /// class has no held-out sample).
+    #[serde(default)]
+    pub per_class: std::collections::BTreeMap<String, [Option<f64>; 4]>,
     /// Held-out samples evaluated.
     pub samples: usize,
     /// Final validation pre-training loss (None without pre-training).
@@ -352,7 +363,7 @@ pub struct Report {
     pub plot_png: PathBuf,
 }
 
-fn rows(s: &Settings, first: u64, count: u64, targets: Targets) -> Result<Arc<Vec<ARow>>> {
+fn rows(s: &Settings, first: u64, count: u64, targets: Targets) -> Result<Arc<Vec<ABatch>>> {
     let mut dc = s.base.data.clone();
     dc.targets = targets;
     let (rows, _) = synthetic_rows(&s.world, s.world_seed, first, count, &dc)
@@ -364,6 +375,17 @@ fn rows(s: &Settings, first: u64, count: u64, targets: Targets) -> Result<Arc<Ve
         )));
     }
     Ok(Arc::new(rows))
+}
+
+/// The scene ranges of the held-out, validation and training splits (module docs).
+pub fn split_ranges(s: &Settings) -> [std::ops::Range<u64>; 3] {
+    let val_start = s.test_scenes;
+    let train_start = val_start + s.val_scenes;
+    [
+        0..s.test_scenes,
+        val_start..train_start,
+        train_start..train_start + s.train_scenes,
+    ]
 }
 
 fn run_opts(verbose: bool) -> RunOptions {
@@ -381,12 +403,13 @@ pub fn run(settings: &Settings, out: &Path, log: &mut dyn FnMut(&str)) -> Result
     settings.check()?;
     std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out, e))?;
     let s = settings;
-    let train_rows = rows(s, 0, s.train_scenes, s.base.data.targets)?;
-    let val_rows = rows(s, 100_000, s.val_scenes, Targets::TracksToPredict)?;
-    let test_rows = rows(s, 200_000, s.test_scenes, Targets::TracksToPredict)?;
+    let [test, val, train] = split_ranges(s);
+    let test_rows = rows(s, test.start, test.end - test.start, Targets::TracksToPredict)?;
+    let val_rows = rows(s, val.start, val.end - val.start, Targets::TracksToPredict)?;
+    let train_rows = rows(s, train.start, train.end - train.start, s.base.data.targets)?;
     let finetune_samples = train_rows
         .iter()
-        .filter(|r| train::data::in_scene_subset(&r.scenario_id, s.fraction))
+        .filter(|r| train::data::in_scene_subset(&r.scenario_id[0], s.fraction))
         .count();
     if finetune_samples < s.base.data.batch_size {
         return Err(ExperimentError::Settings(format!(
@@ -473,9 +496,9 @@ fn run_replica(
     method: Method,
     replica: usize,
     dir: &Path,
-    train_rows: &Arc<Vec<ARow>>,
-    val_rows: &Arc<Vec<ARow>>,
-    test_rows: &Arc<Vec<ARow>>,
+    train_rows: &Arc<Vec<ABatch>>,
+    val_rows: &Arc<Vec<ABatch>>,
+    test_rows: &Arc<Vec<ABatch>>,
 ) -> Result<ReplicaResult> {
     let t0 = Instant::now();
     let seed = 1000 + replica as u64;
@@ -534,6 +557,12 @@ fn run_replica(
         min_ade: (a3 + a5) / 2.0,
         min_fde: (f3 + f5) / 2.0,
         at_3s_5s: [a3, a5, f3, f5],
+        per_class: m
+            .table1_per_class
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(class, v)| (class, v.map(|x| x.is_finite().then_some(x))))
+            .collect(),
         samples: m.samples,
         pretrain_val_loss,
         finetune_samples: summary.samples,
@@ -619,8 +648,10 @@ fn render_markdown(s: &Settings, samples: [usize; 3], summary: &[MethodSummary])
         "# Label efficiency (paper Table 1 protocol, synthetic world)\n\n\
          Pre-training on 100 % of {} training scenes ({} samples), fine-tuning on the deterministic \
          {} % scene subset ({} samples), evaluation of the final fine-tuned network on {} held-out \
-         samples (tracks to predict). minADE / minFDE: L5Kit, agent frame, each the mean of its 3 s \
-         and 5 s value; mean ± sample std over replicas; change relative to no pre-training.\n\n\
+         samples (tracks to predict). minADE / minFDE: L5Kit, agent frame, at the predicted points \
+         up to 3 s and up to 5 s against the ground truth at those steps, averaged per class \
+         (vehicle, pedestrian, cyclist), then over the classes, then over the two horizons; mean ± \
+         sample std over replicas; change relative to no pre-training.\n\n\
          Settings: {params}; {} tokens; batch {}; AdamW lr {:e}; {} pre-training and {} fine-tuning \
          steps; {} replicas (seeds 1000…); world seed {}.\n\n{}",
         s.train_scenes,
@@ -694,4 +725,22 @@ fn write_plot(path: &Path, s: &Settings, results: &[ReplicaResult]) -> Result<()
         path: path.to_path_buf(),
         message: e.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splits_never_share_a_scene_and_the_held_out_split_is_fixed() {
+        let mut s = Settings::tiny();
+        let held_out = split_ranges(&s)[0].clone();
+        for train in [1, 16, 100_000, 250_000] {
+            s.train_scenes = train;
+            let [test, val, tr] = split_ranges(&s);
+            assert_eq!(test, held_out);
+            assert!(test.end <= val.start && val.end <= tr.start, "{test:?} {val:?} {tr:?}");
+            assert_eq!(tr.end - tr.start, train);
+        }
+    }
 }

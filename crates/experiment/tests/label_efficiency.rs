@@ -25,6 +25,13 @@ fn tiny_experiment_writes_table_plot_and_resumes() {
     for r in &report.replicas {
         assert!(r.min_ade.is_finite() && r.min_ade > 0.0, "{r:?}");
         assert!(r.min_fde >= r.at_3s_5s[2].min(r.at_3s_5s[3]) - 1e-9);
+        // Table 1's protocol: each of the four values is the mean of the per-class ones.
+        assert!(r.per_class.contains_key("vehicle"), "{r:?}");
+        for (i, v) in r.at_3s_5s.iter().enumerate() {
+            let classes: Vec<f64> = r.per_class.values().filter_map(|c| c[i]).collect();
+            let mean = classes.iter().sum::<f64>() / classes.len() as f64;
+            assert!((v - mean).abs() < 1e-9, "{i}: {v} vs {mean} {r:?}");
+        }
         let pretrained = !matches!(r.method.as_str(), "none" | "baseline");
         assert_eq!(r.pretrain_val_loss.is_some(), pretrained, "{r:?}");
         let run = out

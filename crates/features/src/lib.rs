@@ -4,6 +4,7 @@
 //! - [`b`]: variant B (tra-dec, HPTR pipeline): `Scenario` -> packed scene -> agent-centric
 //!   inputs.
 //! - [`frame`]: the agent-centric frame and the transform of predictions back to world.
+//! - [`kinematics`]: the constant-velocity and multimodal kinematic baselines' extrapolation.
 //! - [`tensor`]: plain arrays and safetensors files (fixture layout).
 //! - [`export`]: the `redmotion features` command as a library function.
 //! - [`stream`]: multi-threaded sample streams (both variants) with a shuffle buffer for training.
@@ -17,6 +18,7 @@ pub mod error;
 pub mod export;
 pub mod f16round;
 pub mod frame;
+pub mod kinematics;
 pub mod rng;
 pub mod source;
 pub mod stream;

@@ -20,6 +20,7 @@
 //! (compute and drop) the batches already consumed, so the next batch is exactly the one an
 //! uninterrupted stream would yield next.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
@@ -74,22 +75,6 @@ impl StreamConfig {
     }
 }
 
-/// One sample in batch layout (padded to `max_len`).
-#[derive(Debug, Clone, PartialEq)]
-struct Item {
-    env_idx: Vec<i32>,
-    env_pos: Vec<f32>,
-    env_mask: Vec<bool>,
-    env_pos_b: Option<Vec<f32>>,
-    ego_idx: Vec<i32>,
-    ego_pos: Vec<f32>,
-    gt_future: Vec<f32>,
-    gt_avail: Vec<i64>,
-    frame: [f32; 3],
-    scenario_id: String,
-    object_id: i64,
-}
-
 /// A batch of variant-A samples: row-major arrays with their shapes in the field docs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ABatch {
@@ -113,6 +98,9 @@ pub struct ABatch {
     pub gt_future: Vec<f32>,
     /// `[B, 80]` 0/1.
     pub gt_future_avail: Vec<i64>,
+    /// `[B, 2]` the target's current velocity in its frame (m/s), for the constant-velocity
+    /// baseline of validation.
+    pub ego_velocity: Vec<f32>,
     /// `[B, 3]` frame (shift x, shift y, yaw) to map predictions back to world
     /// (`crate::frame::Frame::new([x, y], yaw).to_world`).
     pub frame: Vec<f32>,
@@ -122,28 +110,95 @@ pub struct ABatch {
     pub object_id: Vec<i64>,
 }
 
-fn to_item(s: &ASample, max_len: usize) -> Item {
-    let p = s.env.padded(max_len);
-    let flat = |v: &[[f32; 2]]| v.iter().flatten().copied().collect::<Vec<f32>>();
-    Item {
-        env_idx: p.idx,
-        env_pos: flat(&p.pos),
-        env_mask: p.mask,
-        env_pos_b: s.view_b.as_ref().map(|(_, pos)| {
-            let pb = crate::a::tokens::pad_positions(&s.env.idx, pos, max_len);
-            flat(&pb.pos)
-        }),
-        ego_idx: s.ego.idx.to_vec(),
-        ego_pos: flat(&s.ego.pos),
-        gt_future: flat(&s.stage1.gt_future),
-        gt_avail: s.stage1.gt_future_avail.clone(),
-        frame: [
-            s.stage1.frame.shift[0],
-            s.stage1.frame.shift[1],
-            s.stage1.frame.yaw,
-        ],
-        scenario_id: s.stage1.scenario_id.clone(),
-        object_id: s.stage1.object_id as i64,
+/// Rows `r` of a row-major array of `n` rows.
+fn take_rows<T: Clone>(v: &[T], n: usize, r: &Range<usize>) -> Vec<T> {
+    let stride = v.len() / n.max(1);
+    v[r.start * stride..r.end * stride].to_vec()
+}
+
+impl ABatch {
+    /// One sample as a batch of one, its tokens padded (or truncated to the nearest) to
+    /// `max_len`.
+    pub fn of_sample(s: &ASample, max_len: usize) -> ABatch {
+        let p = s.env.padded(max_len);
+        let flat = |v: &[[f32; 2]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+        ABatch {
+            size: 1,
+            max_len,
+            env_idx: p.idx,
+            env_pos: flat(&p.pos),
+            env_mask: p.mask,
+            env_pos_b: s.view_b.as_ref().map(|(_, pos)| {
+                let pb = crate::a::tokens::pad_positions(&s.env.idx, pos, max_len);
+                flat(&pb.pos)
+            }),
+            ego_idx: s.ego.idx.to_vec(),
+            ego_pos: flat(&s.ego.pos),
+            gt_future: flat(&s.stage1.gt_future),
+            gt_future_avail: s.stage1.gt_future_avail.clone(),
+            ego_velocity: s.stage1.velocity.to_vec(),
+            frame: vec![
+                s.stage1.frame.shift[0],
+                s.stage1.frame.shift[1],
+                s.stage1.frame.yaw,
+            ],
+            scenario_id: vec![s.stage1.scenario_id.clone()],
+            object_id: vec![s.stage1.object_id as i64],
+        }
+    }
+
+    /// The batches' samples in one batch. They must share one padded length (the first's is
+    /// taken); the RBT view B is kept when every part has one.
+    pub fn concat(parts: &[&ABatch]) -> ABatch {
+        fn cat<T: Clone>(parts: &[&ABatch], f: impl Fn(&ABatch) -> &Vec<T>) -> Vec<T> {
+            parts.iter().flat_map(|b| f(b).iter().cloned()).collect()
+        }
+        ABatch {
+            size: parts.iter().map(|b| b.size).sum(),
+            max_len: parts.first().map_or(0, |b| b.max_len),
+            env_idx: cat(parts, |b| &b.env_idx),
+            env_pos: cat(parts, |b| &b.env_pos),
+            env_mask: cat(parts, |b| &b.env_mask),
+            env_pos_b: parts
+                .iter()
+                .map(|b| b.env_pos_b.as_deref())
+                .collect::<Option<Vec<_>>>()
+                .map(|v| v.concat()),
+            ego_idx: cat(parts, |b| &b.ego_idx),
+            ego_pos: cat(parts, |b| &b.ego_pos),
+            gt_future: cat(parts, |b| &b.gt_future),
+            gt_future_avail: cat(parts, |b| &b.gt_future_avail),
+            ego_velocity: cat(parts, |b| &b.ego_velocity),
+            frame: cat(parts, |b| &b.frame),
+            scenario_id: cat(parts, |b| &b.scenario_id),
+            object_id: cat(parts, |b| &b.object_id),
+        }
+    }
+
+    /// Samples `r` (the padded length stays that of the batch).
+    pub fn rows(&self, r: Range<usize>) -> ABatch {
+        let n = self.size;
+        ABatch {
+            size: r.len(),
+            max_len: self.max_len,
+            env_idx: take_rows(&self.env_idx, n, &r),
+            env_pos: take_rows(&self.env_pos, n, &r),
+            env_mask: take_rows(&self.env_mask, n, &r),
+            env_pos_b: self.env_pos_b.as_ref().map(|v| take_rows(v, n, &r)),
+            ego_idx: take_rows(&self.ego_idx, n, &r),
+            ego_pos: take_rows(&self.ego_pos, n, &r),
+            gt_future: take_rows(&self.gt_future, n, &r),
+            gt_future_avail: take_rows(&self.gt_future_avail, n, &r),
+            ego_velocity: take_rows(&self.ego_velocity, n, &r),
+            frame: take_rows(&self.frame, n, &r),
+            scenario_id: take_rows(&self.scenario_id, n, &r),
+            object_id: take_rows(&self.object_id, n, &r),
+        }
+    }
+
+    /// One batch per sample.
+    pub fn split(&self) -> Vec<ABatch> {
+        (0..self.size).map(|i| self.rows(i..i + 1)).collect()
     }
 }
 
@@ -311,7 +366,7 @@ impl<I: Send> Core<I> {
 pub struct ABatchStream {
     options: AOptions,
     scene_fraction: f64,
-    core: Core<Item>,
+    core: Core<ABatch>,
 }
 
 impl ABatchStream {
@@ -363,47 +418,24 @@ impl Iterator for ABatchStream {
         let opts = &self.options;
         let max_len = opts.tokens.max_len;
         let fraction = self.scene_fraction;
-        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<Item>> {
+        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<ABatch>> {
             let arrays = crate::source::example_arrays(kind, path, rec)?;
             if !crate::subset::in_scene_subset(&arrays.scenario_id, fraction) {
                 return Ok(Vec::new());
             }
             Ok(a_samples(&arrays, opts)?
                 .iter()
-                .map(|s| to_item(s, max_len))
+                .map(|s| ABatch::of_sample(s, max_len))
                 .collect())
         };
         let items = match self.core.next_items(&decode)? {
             Ok(items) => items,
             Err(e) => return Some(Err(e)),
         };
-        let b = a_batch(items, max_len);
+        let b = ABatch::concat(&items.iter().collect::<Vec<_>>());
         debug_assert_eq!(b.ego_idx.len(), b.size * HISTORY_STEPS);
         debug_assert_eq!(b.gt_future_avail.len(), b.size * FUTURE_STEPS);
         Some(Ok(b))
-    }
-}
-
-fn a_batch(items: Vec<Item>, max_len: usize) -> ABatch {
-    let cat_f = |f: &dyn Fn(&Item) -> &[f32]| items.iter().flat_map(|i| f(i).to_vec()).collect();
-    ABatch {
-        size: items.len(),
-        max_len,
-        env_idx: items.iter().flat_map(|i| i.env_idx.clone()).collect(),
-        env_pos: cat_f(&|i| &i.env_pos),
-        env_mask: items.iter().flat_map(|i| i.env_mask.clone()).collect(),
-        env_pos_b: items
-            .iter()
-            .map(|i| i.env_pos_b.clone())
-            .collect::<Option<Vec<_>>>()
-            .map(|v| v.concat()),
-        ego_idx: items.iter().flat_map(|i| i.ego_idx.clone()).collect(),
-        ego_pos: cat_f(&|i| &i.ego_pos),
-        gt_future: cat_f(&|i| &i.gt_future),
-        gt_future_avail: items.iter().flat_map(|i| i.gt_avail.clone()).collect(),
-        frame: items.iter().flat_map(|i| i.frame).collect(),
-        scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
-        object_id: items.iter().map(|i| i.object_id).collect(),
     }
 }
 

@@ -9,6 +9,7 @@
 //! - [`l5kit`]: per-sample minADE/minFDE/NLL of the paper's Table 1 protocol.
 //! - [`mpa`]: MPA confidence rescoring.
 //! - [`nms`]: MTR-style NMS reducing more proposals to the 6 the challenge takes.
+//! - [`resample`]: predicted points back to every track step (the one upsampling).
 //! - [`submission`]: WOMD submission protos, `.binproto` and `.tar.gz` files; AV2 parquet.
 //! - [`validate`]: the submission validator.
 //! - [`op`]: the official `motion_metrics` op's interface on plain tensors.
@@ -27,6 +28,7 @@ pub mod nms;
 pub mod op;
 pub mod prediction;
 pub mod report;
+pub mod resample;
 pub mod submission;
 pub mod trajectory_type;
 pub mod validate;

@@ -159,6 +159,11 @@ fn default_dino_student_temp() -> f32 {
 }
 
 impl BaselineConfig {
+    /// The future steps the head predicts (every `subsampling`-th).
+    pub fn predicted_steps(&self) -> Vec<usize> {
+        crate::config::every_rth_step(self.subsampling, self.horizon)
+    }
+
     /// The paper's baseline (d 192, K 6, H 80, no subsampling, window 16), no pre-training heads.
     pub fn paper_baseline() -> Self {
         Self {

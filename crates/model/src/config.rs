@@ -158,7 +158,24 @@ fn default_nms_dist_m() -> f64 {
     2.5
 }
 
+/// The future steps (0-based; step 0 is 0.1 s after the current one) a head predicts with
+/// subsampling `r` over `horizon` steps: `r-1, 2r-1, …`, `horizon / r` of them.
+pub fn every_rth_step(r: usize, horizon: usize) -> Vec<usize> {
+    let r = r.max(1);
+    (r - 1..horizon).step_by(r).collect()
+}
+
 impl ModelAConfig {
+    /// The future steps the head predicts: 29, 49, 79 with `pred_3_points`, else every
+    /// `subsampling`-th step.
+    pub fn predicted_steps(&self) -> Vec<usize> {
+        if self.pred_3_points {
+            vec![29, 49, 79]
+        } else {
+            every_rth_step(self.subsampling, self.horizon)
+        }
+    }
+
     /// The paper / checkpoint configuration (K = 6, H = 80, mean-var projector).
     pub fn paper_a() -> Self {
         Self {
@@ -431,6 +448,11 @@ impl ModelBConfig {
     /// Steps the head predicts before upsampling.
     pub fn n_pred_steps(&self) -> usize {
         self.horizon / self.subsampling.max(1)
+    }
+
+    /// The future steps the head predicts (every `subsampling`-th).
+    pub fn predicted_steps(&self) -> Vec<usize> {
+        every_rth_step(self.subsampling, self.horizon)
     }
 
     /// Check internal consistency.

@@ -56,6 +56,22 @@ impl Evaluation {
         }
     }
 
+    /// WOMD mAP (mean over the breakdowns); NaN for AV2, which has none.
+    pub fn map(&self) -> f64 {
+        match self {
+            Evaluation::Womd(r) => r.mean.map,
+            Evaluation::Av2(_) => f64::NAN,
+        }
+    }
+
+    /// WOMD soft mAP (mean over the breakdowns); NaN for AV2.
+    pub fn soft_map(&self) -> f64 {
+        match self {
+            Evaluation::Womd(r) => r.mean.soft_map,
+            Evaluation::Av2(_) => f64::NAN,
+        }
+    }
+
     /// Leaderboard-style text.
     pub fn to_table(&self) -> String {
         match self {

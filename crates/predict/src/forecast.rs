@@ -32,38 +32,6 @@ pub struct SceneForecast {
     pub agents: Vec<AgentForecast>,
 }
 
-/// Positions at every track step from points predicted every `r` steps (at steps `r-1, 2r-1, …`
-/// after the current one), by linear interpolation starting from `origin` (the position at the
-/// current step). Steps after the last predicted point keep extrapolating its last segment.
-/// points: [P, 2] -> [horizon, 2]
-pub fn upsample(origin: [f64; 2], points: &[[f64; 2]], r: usize, horizon: usize) -> Vec<[f64; 2]> {
-    let r = r.max(1);
-    if r == 1 || points.is_empty() {
-        let mut v: Vec<[f64; 2]> = points.iter().copied().take(horizon).collect();
-        let last = v.last().copied().unwrap_or(origin);
-        v.resize(horizon, last);
-        return v;
-    }
-    // Knots: (step, position) with the origin at step -1 (the current step).
-    let knot = |j: isize| -> (f64, [f64; 2]) {
-        if j < 0 {
-            (-1.0, origin)
-        } else {
-            (((j as usize + 1) * r - 1) as f64, points[j as usize])
-        }
-    };
-    (0..horizon)
-        .map(|s| {
-            // Segment j-1 .. j containing step s (clamped to the last segment).
-            let j = ((s + 1).div_ceil(r) as isize - 1).clamp(0, points.len() as isize - 1);
-            let (t0, p0) = knot(j - 1);
-            let (t1, p1) = knot(j);
-            let w = (s as f64 - t0) / (t1 - t0);
-            [p0[0] + w * (p1[0] - p0[0]), p0[1] + w * (p1[1] - p0[1])]
-        })
-        .collect()
-}
-
 impl SceneForecast {
     /// The WOMD motion-challenge prediction: per target one group with its modes (at most
     /// `config.max_predictions`), each with the `config.trajectory_points()` points at 2 Hz.
@@ -147,31 +115,5 @@ impl SceneForecast {
             }
         }
         Ok(rows)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn upsample_is_identity_at_full_rate() {
-        let p = vec![[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]];
-        assert_eq!(upsample([0.0, 0.0], &p, 1, 3), p);
-        // Shorter than the horizon: the last point repeats.
-        assert_eq!(upsample([0.0, 0.0], &p, 1, 4)[3], [3.0, 0.0]);
-    }
-
-    #[test]
-    fn upsample_interpolates_between_knots_and_from_the_origin() {
-        // Points at steps 4 and 9 (r = 5) of a straight line x = step + 1.
-        let p = vec![[5.0, 0.0], [10.0, 0.0]];
-        let u = upsample([0.0, 0.0], &p, 5, 10);
-        for (s, q) in u.iter().enumerate() {
-            assert!((q[0] - (s as f64 + 1.0)).abs() < 1e-12, "step {s}: {q:?}");
-        }
-        // Beyond the last knot the last segment extrapolates.
-        let u = upsample([0.0, 0.0], &p, 5, 12);
-        assert!((u[11][0] - 12.0).abs() < 1e-12);
     }
 }

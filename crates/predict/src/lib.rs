@@ -3,16 +3,16 @@
 //! - [`forecast`]: world-frame forecasts at 10 Hz ([`SceneForecast`]) and their conversion to
 //!   WOMD predictions (16 points at 2 Hz) and AV2 submission rows (60 points at 10 Hz).
 //! - [`targets`]: which agents a benchmark asks for (WOMD `tracks_to_predict`, AV2 focal track).
-//! - [`constant_velocity`]: the constant-velocity baseline.
+//! - [`kinematic`]: the constant-velocity and multimodal kinematic baselines.
 //! - [`model_a`]: a RedMotion variant-A network as a predictor (features -> forward -> world).
 //! - [`model_b`]: the variant-B (tra-dec) network as a predictor, with MPA rescoring.
 //! - [`evaluate`]: WOMD / AV2 metrics of a predictor on in-memory scenes.
 //! - [`submission`]: challenge files from forecasts.
 
-pub mod constant_velocity;
 pub mod error;
 pub mod evaluate;
 pub mod forecast;
+pub mod kinematic;
 pub mod model_a;
 pub mod model_b;
 pub mod submission;
@@ -22,9 +22,9 @@ pub mod targets;
 /// proposals are reduced to these by `metrics::nms`.
 pub const CHALLENGE_MODES: usize = 6;
 
-pub use constant_velocity::ConstantVelocity;
 pub use error::{PredictError, Result};
 pub use forecast::{AgentForecast, Mode, SceneForecast};
+pub use kinematic::{ConstantVelocity, KinematicModes};
 pub use model_a::ModelAPredictor;
 pub use model_b::ModelBPredictor;
 pub use targets::Target;

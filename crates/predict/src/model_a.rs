@@ -13,9 +13,10 @@ use model::baseline::BaselineModel;
 use model::{Device, ModelAInputs, RedMotionA};
 use scene::Scenario;
 
-use crate::constant_velocity::ConstantVelocity;
+use crate::kinematic::ConstantVelocity;
 use crate::error::{PredictError, Result};
-use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
+use crate::forecast::{AgentForecast, Mode, SceneForecast};
+use metrics::resample::upsample;
 use crate::targets::Target;
 use crate::{CHALLENGE_MODES, Predictor};
 
@@ -63,12 +64,11 @@ impl ANetwork {
         }
     }
 
-    /// Steps between predicted points (1 for 3-point prediction, upsampled separately).
-    fn subsampling(&self) -> usize {
+    /// The future steps the head predicts (every r-th, or 29, 49, 79).
+    fn predicted_steps(&self) -> Vec<usize> {
         match self {
-            ANetwork::RedMotion(m) if m.config().pred_3_points => 1,
-            ANetwork::RedMotion(m) => m.config().subsampling,
-            ANetwork::Baseline(m) => m.config().subsampling,
+            ANetwork::RedMotion(m) => m.config().predicted_steps(),
+            ANetwork::Baseline(m) => m.config().predicted_steps(),
         }
     }
 
@@ -200,7 +200,7 @@ impl ModelAPredictor {
         } else {
             k
         };
-        let (r, horizon) = (self.model.subsampling(), self.model.horizon());
+        let (steps, horizon) = (self.model.predicted_steps(), self.model.horizon());
         (0..b)
             .map(|row| {
                 let frame = samples[row].stage1.frame;
@@ -218,7 +218,7 @@ impl ModelAPredictor {
                             .collect();
                         Mode {
                             confidence: conf[row * k + m],
-                            xy: upsample(origin, &world, r, horizon),
+                            xy: upsample(origin, &steps, &world, horizon),
                         }
                     })
                     .collect();

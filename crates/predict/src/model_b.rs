@@ -13,9 +13,10 @@ use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
 use model::{Device, ModelBInputs, RedMotionB};
 use scene::Scenario;
 
-use crate::constant_velocity::ConstantVelocity;
+use crate::kinematic::ConstantVelocity;
 use crate::error::{PredictError, Result};
-use crate::forecast::{AgentForecast, Mode, SceneForecast, upsample};
+use crate::forecast::{AgentForecast, Mode, SceneForecast};
+use metrics::resample::upsample;
 use crate::targets::Target;
 use crate::{CHALLENGE_MODES, Predictor};
 
@@ -131,10 +132,11 @@ impl ModelBPredictor {
         } else {
             conf
         };
-        let r = if h == c.horizon {
-            1
+        // The network upsamples itself in some configurations (then h = H).
+        let steps: Vec<usize> = if h == c.horizon {
+            (0..h).collect()
         } else {
-            c.subsampling.max(1)
+            c.predicted_steps()
         };
         Ok(items
             .iter()
@@ -163,7 +165,7 @@ impl ModelBPredictor {
                                     .collect();
                                 Mode {
                                     confidence: scores[row * k + m],
-                                    xy: upsample(origin, &world, r, c.horizon),
+                                    xy: upsample(origin, &steps, &world, c.horizon),
                                 }
                             })
                             .collect();

@@ -370,3 +370,78 @@ fn model_b_with_eight_proposals_forecasts_six_modes() {
         assert!((sum - 1.0).abs() < 1e-3, "{sum}");
     }
 }
+
+/// Training-time validation's constant-velocity line (from the variant-A batch: the target's
+/// velocity in its frame) is the predictors' constant-velocity forecast seen in that frame.
+#[test]
+fn validation_and_the_predictor_share_one_constant_velocity_baseline() {
+    use features::a::example::ExampleArrays;
+    use features::a::sample::{AOptions, a_samples};
+    use features::kinematics::CurrentMotion;
+    use features::stream::ABatch;
+
+    let mut checked = 0;
+    for s in scenes(3) {
+        let ex = ExampleArrays::from_scenario(&s).unwrap();
+        for sample in a_samples(&ex, &AOptions::default()).unwrap() {
+            let b = ABatch::of_sample(&sample, 64);
+            let in_frame = CurrentMotion {
+                position: [0.0, 0.0],
+                velocity: [b.ego_velocity[0] as f64, b.ego_velocity[1] as f64],
+                heading: 0.0,
+                lead_steps: 0,
+            }
+            .constant_velocity(80, 0.1);
+            let track_index = s
+                .tracks
+                .iter()
+                .position(|t| t.id as f32 == sample.stage1.object_id)
+                .unwrap();
+            let target = predict::Target {
+                track_index,
+                object_id: s.tracks[track_index].id,
+            };
+            let world = ConstantVelocity::default().forecast(&s, target).unwrap();
+            let frame = sample.stage1.frame;
+            for (p, q) in world.modes[0].xy.iter().zip(&in_frame) {
+                let local = frame.to_local_f64([p[0] as f32, p[1] as f32]);
+                // float32 speed, direction and frame: well under a millimetre over 8 s
+                assert!(
+                    (local[0] - q[0]).abs() < 1e-3 && (local[1] - q[1]).abs() < 1e-3,
+                    "{local:?} vs {q:?}"
+                );
+            }
+            checked += 1;
+        }
+    }
+    assert!(checked > 10, "{checked} samples");
+}
+
+#[test]
+fn the_kinematic_baseline_predicts_six_manoeuvres_scored_by_their_priors() {
+    let scenes = scenes(2);
+    let targets = benchmark_targets_of(&scenes).unwrap();
+    let f = predict::KinematicModes::default()
+        .predict(&scenes, &targets)
+        .unwrap();
+    let cv = ConstantVelocity::default()
+        .predict(&scenes, &targets)
+        .unwrap();
+    for (fs, cs) in f.iter().zip(&cv) {
+        for (a, c) in fs.agents.iter().zip(&cs.agents) {
+            assert_eq!(a.modes.len(), predict::CHALLENGE_MODES);
+            let total: f32 = a.modes.iter().map(|m| m.confidence).sum();
+            assert!((total - 1.0).abs() < 1e-6);
+            assert!(a.modes.windows(2).all(|w| w[0].confidence >= w[1].confidence));
+            // The most likely manoeuvre is to keep going.
+            assert_eq!(a.modes[0].xy, c.modes[0].xy);
+            assert!(a.modes.iter().all(|m| m.xy.len() == 80));
+        }
+    }
+    // Six modes score better than one at K = 6.
+    let config = MotionMetricsConfig::challenge();
+    let (six, _) = evaluate(&predict::KinematicModes::default(), &scenes, &config, &mut |_| {})
+        .unwrap();
+    let (one, _) = evaluate(&ConstantVelocity::default(), &scenes, &config, &mut |_| {}).unwrap();
+    assert!(six.min_ade() < one.min_ade(), "{} vs {}", six.min_ade(), one.min_ade());
+}

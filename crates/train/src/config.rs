@@ -517,6 +517,10 @@ impl TrainConfig {
         // 1.47 scenes/s on 2 cores against 0.76 for four scenes with dropout: 4x the steps
         // in the demo's budget, which is what reaches the demo's target.
         c.data.batch_size = 1;
+        // The demo's step budget: about 7 minutes on a 2-core VM (1.5 steps/s), the cosine
+        // schedule spanning it.
+        c.limits.max_steps = Some(700);
+        c.schedule.t_max = 700;
         c
     }
 

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use features::a::augment::{RbtParams, RbtRanges};
-use features::a::example::{ExampleArrays, FUTURE_STEPS, HISTORY_STEPS};
+use features::a::example::ExampleArrays;
 use features::a::sample::{AOptions, a_samples, stable_hash};
 use features::a::tokens::TokenOptions;
 use features::a::vectorize::TargetSelection;
@@ -19,31 +19,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{DataConfig, Targets};
 use crate::error::{Result, TrainError};
-
-/// One variant-A sample in batch layout (L = padded token count).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ARow {
-    /// `[L]` token types (pad 10).
-    pub env_idx: Vec<i32>,
-    /// `[L, 2]` token positions, metres, target frame.
-    pub env_pos: Vec<f32>,
-    /// `[L]` true = real token.
-    pub env_mask: Vec<bool>,
-    /// `[11]` target history types.
-    pub ego_idx: Vec<i32>,
-    /// `[11, 2]` target history positions.
-    pub ego_pos: Vec<f32>,
-    /// `[80, 2]` future positions.
-    pub gt_future: Vec<f32>,
-    /// `[80]` 0/1 availability of the future.
-    pub gt_avail: Vec<i64>,
-    /// `[3]` frame (shift x, shift y, yaw).
-    pub frame: [f32; 3],
-    /// Scenario of the sample.
-    pub scenario_id: String,
-    /// WOMD object id of the target agent.
-    pub object_id: i64,
-}
 
 /// Where samples come from.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -62,9 +37,9 @@ pub enum DataSource {
         /// Number of scenes.
         count: u64,
     },
-    /// Rows already in memory (not recorded in `RUN/data.json`).
+    /// Samples already in memory, each a batch of one (not recorded in `RUN/data.json`).
     #[serde(skip)]
-    Rows(Arc<Vec<ARow>>),
+    Rows(Arc<Vec<ABatch>>),
 }
 
 /// The training set and an optional validation set.
@@ -111,9 +86,9 @@ pub fn synthetic_rows(
     first: u64,
     count: u64,
     cfg: &DataConfig,
-) -> Result<(Vec<ARow>, usize)> {
+) -> Result<(Vec<ABatch>, usize)> {
     let opts = a_options(cfg);
-    let per_scene: Vec<Result<Vec<ARow>>> = (first..first + count)
+    let per_scene: Vec<Result<Vec<ABatch>>> = (first..first + count)
         .into_par_iter()
         .map(|i| {
             let scenario = synth::generate_scenario(world, seed, i)?;
@@ -121,26 +96,7 @@ pub fn synthetic_rows(
             let samples = a_samples(&ex, &opts)?;
             Ok(samples
                 .iter()
-                .map(|s| {
-                    let p = s.env.padded(cfg.max_tokens);
-                    let flat = |v: &[[f32; 2]]| v.iter().flatten().copied().collect::<Vec<f32>>();
-                    ARow {
-                        env_idx: p.idx,
-                        env_pos: flat(&p.pos),
-                        env_mask: p.mask,
-                        ego_idx: s.ego.idx.to_vec(),
-                        ego_pos: flat(&s.ego.pos),
-                        gt_future: flat(&s.stage1.gt_future),
-                        gt_avail: s.stage1.gt_future_avail.clone(),
-                        frame: [
-                            s.stage1.frame.shift[0],
-                            s.stage1.frame.shift[1],
-                            s.stage1.frame.yaw,
-                        ],
-                        scenario_id: s.stage1.scenario_id.clone(),
-                        object_id: s.stage1.object_id as i64,
-                    }
-                })
+                .map(|s| ABatch::of_sample(s, cfg.max_tokens))
                 .collect())
         })
         .collect();
@@ -158,70 +114,11 @@ pub fn synthetic_rows(
     Ok((rows, skipped))
 }
 
-fn row_is_usable(r: &ARow) -> bool {
+/// A one-sample batch that variant A can train on: known token types and some future.
+fn row_is_usable(r: &ABatch) -> bool {
     r.ego_idx.iter().all(|&t| (0..6).contains(&t))
         && r.env_idx.iter().all(|&t| (0..11).contains(&t))
-        && r.gt_avail.iter().any(|&a| a != 0)
-}
-
-/// Split a batch into rows. b: [B, ...] -> B rows
-pub fn rows_of_batch(b: &ABatch) -> Vec<ARow> {
-    let (l, h, f) = (b.max_len, HISTORY_STEPS, FUTURE_STEPS);
-    (0..b.size)
-        .map(|i| ARow {
-            env_idx: b.env_idx[i * l..(i + 1) * l].to_vec(),
-            env_pos: b.env_pos[i * l * 2..(i + 1) * l * 2].to_vec(),
-            env_mask: b.env_mask[i * l..(i + 1) * l].to_vec(),
-            ego_idx: b.ego_idx[i * h..(i + 1) * h].to_vec(),
-            ego_pos: b.ego_pos[i * h * 2..(i + 1) * h * 2].to_vec(),
-            gt_future: b.gt_future[i * f * 2..(i + 1) * f * 2].to_vec(),
-            gt_avail: b.gt_future_avail[i * f..(i + 1) * f].to_vec(),
-            frame: [b.frame[i * 3], b.frame[i * 3 + 1], b.frame[i * 3 + 2]],
-            scenario_id: b.scenario_id[i].clone(),
-            object_id: b.object_id[i],
-        })
-        .collect()
-}
-
-/// Join rows of one padded length into a batch. rows: B × row -> [B, ...]
-pub fn batch_of_rows(rows: &[&ARow]) -> ABatch {
-    let max_len = rows.first().map_or(0, |r| r.env_idx.len());
-    ABatch {
-        size: rows.len(),
-        max_len,
-        env_idx: rows
-            .iter()
-            .flat_map(|r| r.env_idx.iter().copied())
-            .collect(),
-        env_pos: rows
-            .iter()
-            .flat_map(|r| r.env_pos.iter().copied())
-            .collect(),
-        env_mask: rows
-            .iter()
-            .flat_map(|r| r.env_mask.iter().copied())
-            .collect(),
-        env_pos_b: None,
-        ego_idx: rows
-            .iter()
-            .flat_map(|r| r.ego_idx.iter().copied())
-            .collect(),
-        ego_pos: rows
-            .iter()
-            .flat_map(|r| r.ego_pos.iter().copied())
-            .collect(),
-        gt_future: rows
-            .iter()
-            .flat_map(|r| r.gt_future.iter().copied())
-            .collect(),
-        gt_future_avail: rows
-            .iter()
-            .flat_map(|r| r.gt_avail.iter().copied())
-            .collect(),
-        frame: rows.iter().flat_map(|r| r.frame).collect(),
-        scenario_id: rows.iter().map(|r| r.scenario_id.clone()).collect(),
-        object_id: rows.iter().map(|r| r.object_id).collect(),
-    }
+        && r.gt_future_avail.iter().any(|&a| a != 0)
 }
 
 /// Add the Road Barlow Twins view B (spec section 3) to a batch: per sample a rotation
@@ -263,7 +160,7 @@ pub(crate) struct Loader {
     seed: u64,
     /// Shuffle and drop the last incomplete batch (training) or keep input order (validation).
     training: bool,
-    cache: Option<Arc<Vec<ARow>>>,
+    cache: Option<Arc<Vec<ABatch>>>,
     /// Samples left out (no model-A embedding for the target type, or no future).
     pub(crate) skipped: usize,
     /// The epoch being read (seeds the RBT view B).
@@ -275,10 +172,10 @@ enum EpochState {
     Idle,
     Stream {
         stream: Box<ABatchStream>,
-        collect: Option<Vec<ARow>>,
+        collect: Option<Vec<ABatch>>,
     },
     Memory {
-        rows: Arc<Vec<ARow>>,
+        rows: Arc<Vec<ABatch>>,
         order: Vec<usize>,
         next: usize,
     },
@@ -327,7 +224,7 @@ impl Loader {
             } else {
                 Arc::new(
                     rows.iter()
-                        .filter(|r| in_scene_subset(&r.scenario_id, fraction))
+                        .filter(|r| in_scene_subset(&r.scenario_id[0], fraction))
                         .cloned()
                         .collect(),
                 )
@@ -408,7 +305,7 @@ impl Loader {
         let mut rows = Vec::new();
         for b in self.stream(0)? {
             let b = b?;
-            rows.extend(rows_of_batch(&b).into_iter().filter(row_is_usable));
+            rows.extend(b.split().into_iter().filter(row_is_usable));
         }
         if rows.is_empty() {
             return Err(TrainError::Data(
@@ -476,10 +373,10 @@ impl Loader {
                     return None;
                 }
                 let n = left.min(bs);
-                let picked: Vec<&ARow> =
+                let picked: Vec<&ABatch> =
                     order[*next..*next + n].iter().map(|&i| &rows[i]).collect();
                 *next += n;
-                Some(Ok(batch_of_rows(&picked)))
+                Some(Ok(ABatch::concat(&picked)))
             }
             EpochState::Stream { stream, collect } => loop {
                 match stream.next() {
@@ -494,8 +391,9 @@ impl Loader {
                     }
                     Some(Err(e)) => return Some(Err(e.into())),
                     Some(Ok(b)) => {
-                        let rows = rows_of_batch(&b);
-                        let usable: Vec<&ARow> = rows.iter().filter(|r| row_is_usable(r)).collect();
+                        let rows = b.split();
+                        let usable: Vec<&ABatch> =
+                            rows.iter().filter(|r| row_is_usable(r)).collect();
                         self.skipped += rows.len() - usable.len();
                         if usable.is_empty() {
                             continue;
@@ -506,7 +404,7 @@ impl Loader {
                         return Some(Ok(if usable.len() == rows.len() {
                             b
                         } else {
-                            batch_of_rows(&usable)
+                            ABatch::concat(&usable)
                         }));
                     }
                 }
@@ -532,11 +430,13 @@ mod tests {
         let cfg = small_data();
         let (rows, _) = synthetic_rows(&synth::SynthConfig::default(), 3, 0, 2, &cfg).unwrap();
         assert!(rows.len() >= 2);
-        let refs: Vec<&ARow> = rows.iter().collect();
-        let b = batch_of_rows(&refs);
+        let refs: Vec<&ABatch> = rows.iter().collect();
+        let b = ABatch::concat(&refs);
         assert_eq!(b.size, rows.len());
         assert_eq!(b.env_idx.len(), rows.len() * 64);
-        assert_eq!(rows_of_batch(&b), rows);
+        assert_eq!(b.ego_velocity.len(), rows.len() * 2);
+        assert_eq!(b.split(), rows);
+        assert_eq!(b.rows(1..2), rows[1]);
     }
 
     #[test]

@@ -28,7 +28,7 @@ use std::ops::Range;
 use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use features::stream::{ABatch, BBatch};
+use features::stream::BBatch;
 use model::device::DeviceSpec;
 
 use crate::config::Objective;
@@ -60,26 +60,6 @@ pub fn shard_ranges(n: usize, parts: usize) -> Vec<Range<usize>> {
 fn rows<T: Clone>(v: &[T], n: usize, r: &Range<usize>) -> Vec<T> {
     let stride = v.len() / n.max(1);
     v[r.start * stride..r.end * stride].to_vec()
-}
-
-/// Samples `r` of a variant-A batch (the padded length stays that of the batch).
-pub fn a_rows(b: &ABatch, r: Range<usize>) -> ABatch {
-    let n = b.size;
-    ABatch {
-        size: r.len(),
-        max_len: b.max_len,
-        env_idx: rows(&b.env_idx, n, &r),
-        env_pos: rows(&b.env_pos, n, &r),
-        env_mask: rows(&b.env_mask, n, &r),
-        env_pos_b: b.env_pos_b.as_ref().map(|v| rows(v, n, &r)),
-        ego_idx: rows(&b.ego_idx, n, &r),
-        ego_pos: rows(&b.ego_pos, n, &r),
-        gt_future: rows(&b.gt_future, n, &r),
-        gt_future_avail: rows(&b.gt_future_avail, n, &r),
-        frame: rows(&b.frame, n, &r),
-        scenario_id: rows(&b.scenario_id, n, &r),
-        object_id: rows(&b.object_id, n, &r),
-    }
 }
 
 /// Scenes `r` of a variant-B batch.
@@ -119,7 +99,7 @@ impl Batch {
     /// Samples (A) or scenes (B) `r` of this batch.
     pub fn rows(&self, r: Range<usize>) -> Batch {
         match self {
-            Batch::A(b) => Batch::A(a_rows(b, r)),
+            Batch::A(b) => Batch::A(b.rows(r)),
             Batch::B(b) => Batch::B(b_rows(b, r)),
         }
     }

@@ -270,7 +270,7 @@ pub fn baseline_forward_loss(
     } else {
         m.forward(&x)
     };
-    let (g, a) = targets_at(b, &pred_steps(c.subsampling, c.horizon, false))?;
+    let (g, a) = targets_at(b, &c.predicted_steps())?;
     let p = a.len() / b.size;
     let gt = Tensor::<3>::from_data(TensorData::new(g, [b.size, p, 2]), device);
     let av = Tensor::<2>::from_data(TensorData::new(a, [b.size, p]), device);
@@ -321,25 +321,10 @@ pub fn a_inputs(b: &ABatch) -> ModelAInputs {
     }
 }
 
-/// The 0-based future steps model A predicts: `r-1, 2r-1, … < H`, or 29, 49, 79.
-pub fn a_pred_steps(c: &ModelAConfig) -> Vec<usize> {
-    pred_steps(c.subsampling, c.horizon, c.pred_3_points)
-}
-
-/// The predicted future steps of a horizon `h` with subsampling `r` (or 29, 49, 79).
-pub fn pred_steps(r: usize, h: usize, three_points: bool) -> Vec<usize> {
-    if three_points {
-        vec![29, 49, 79]
-    } else {
-        let r = r.max(1);
-        (r - 1..h).step_by(r).collect()
-    }
-}
-
 /// Ground truth and availability at the predicted steps.
 /// b: batch -> ([B, P, 2], [B, P]) with P = predicted points
 pub fn a_targets(b: &ABatch, c: &ModelAConfig) -> Result<(Vec<f32>, Vec<f32>)> {
-    targets_at(b, &a_pred_steps(c))
+    targets_at(b, &c.predicted_steps())
 }
 
 /// Ground truth and availability of a batch at `steps`. -> ([B, P, 2], [B, P])

@@ -10,7 +10,7 @@ use std::time::Instant;
 use model::device::DeviceSpec;
 
 use crate::config::{Objective, TrainConfig};
-use crate::data::{batch_of_rows, synthetic_rows};
+use crate::data::synthetic_rows;
 use crate::data_parallel::{Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
 use crate::net::{Batch, Net, adamw};
@@ -113,7 +113,7 @@ pub fn synthetic_batch(config: &TrainConfig, batch_size: usize) -> Result<Batch>
             let (rows, _) = synthetic_rows(&world, 1, 0, scenes, &config.data)?;
             if rows.len() >= batch_size {
                 let picked: Vec<_> = rows.iter().take(batch_size).collect();
-                return Ok(Batch::A(batch_of_rows(&picked)));
+                return Ok(Batch::A(features::stream::ABatch::concat(&picked)));
             }
             if scenes >= 4096 {
                 return Err(TrainError::Data(format!(

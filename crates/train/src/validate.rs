@@ -2,16 +2,18 @@
 //! frame) on the validation batches, next to a constant-velocity baseline on the same samples.
 
 use burn::module::Module;
+use features::kinematics::CurrentMotion;
 use features::stream::ABatch;
-use metrics::l5kit::l5kit_metrics;
+use std::collections::BTreeMap;
+
+use metrics::l5kit::{L5kitProtocol, l5kit_metrics};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{Objective, TrainConfig};
 use crate::data::DataSource;
 use crate::error::{Result, TrainError};
 use crate::net::{
-    Batch, Net, a_forward_loss, a_pred_steps, a_pretrain_loss, baseline_forward_loss,
-    baseline_pretrain_loss, pred_steps,
+    Batch, Net, a_forward_loss, a_pretrain_loss, baseline_forward_loss, baseline_pretrain_loss,
 };
 use crate::run::AnyLoader;
 
@@ -34,21 +36,27 @@ pub struct ValMetrics {
     /// minFDE at the last horizon step (10 Hz).
     #[serde(with = "nan_as_null")]
     pub min_fde_10hz: f64,
-    /// minADE over the first 3 s (10 Hz steps 0..30, interpolated as `min_ade_10hz`; the
-    /// paper's Table 1 averages the 3 s and 5 s values). Variant A with H >= 30 only.
+    /// The paper's Table 1 protocol (L5Kit, as its reference evaluates): minADE over the
+    /// predicted points up to 3 s (steps <= 29) against the ground truth at those steps (no
+    /// upsampling), averaged per class (vehicle, pedestrian, cyclist), then over the classes
+    /// present. Variant A and the baseline, with a predicted point at or before 3 s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_ade_3s: Option<f64>,
-    /// minFDE at 3 s (step 29).
+    /// minFDE at the last predicted point up to 3 s, per-class mean as `min_ade_3s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_fde_3s: Option<f64>,
-    /// minADE over the first 5 s (steps 0..50). Variant A with H >= 50 only.
+    /// minADE up to 5 s (steps <= 49), per-class mean as `min_ade_3s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_ade_5s: Option<f64>,
-    /// minFDE at 5 s (step 49).
+    /// minFDE up to 5 s, per-class mean as `min_ade_3s`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_fde_5s: Option<f64>,
-    /// Constant-velocity baseline (last two history points) at the predicted points (variant
-    /// A; the constant-velocity fields are absent for B).
+    /// The per-class values behind them: class -> [minADE 3 s, minADE 5 s, minFDE 3 s,
+    /// minFDE 5 s] (NaN where the class has no sample).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table1_per_class: Option<BTreeMap<String, [f64; 4]>>,
+    /// Constant-velocity baseline (the target's current velocity, as `predict::ConstantVelocity`
+    /// extrapolates it) at the predicted points (variant A; absent for B).
     pub cv_min_ade: Option<f64>,
     /// Constant-velocity minFDE at the last predicted point.
     pub cv_min_fde: Option<f64>,
@@ -95,10 +103,8 @@ struct Sums {
     fde: f64,
     ade10: f64,
     fde10: f64,
-    ade3: f64,
-    fde3: f64,
-    ade5: f64,
-    fde5: f64,
+    /// Table 1: per (class, horizon key 30 / 50) at the predicted points.
+    table1: L5kitProtocol,
     cv_ade: f64,
     cv_fde: f64,
     cv_ade10: f64,
@@ -148,7 +154,7 @@ pub(crate) fn validate(
                                 logits: model::to_vec(out.conf_logits),
                                 nll: model::to_vec(nll),
                                 k: c.proposals,
-                                steps: a_pred_steps(c),
+                                steps: c.predicted_steps(),
                                 horizon: c.horizon,
                             }
                         }
@@ -160,7 +166,7 @@ pub(crate) fn validate(
                                 logits: model::to_vec(logits),
                                 nll: model::to_vec(nll),
                                 k: c.proposals,
-                                steps: pred_steps(c.subsampling, c.horizon, false),
+                                steps: c.predicted_steps(),
                                 horizon: c.horizon,
                             }
                         }
@@ -200,6 +206,7 @@ pub(crate) fn validate(
             min_fde_3s: None,
             min_ade_5s: None,
             min_fde_5s: None,
+            table1_per_class: None,
             cv_min_ade: None,
             cv_min_fde: None,
             cv_min_ade_10hz: None,
@@ -208,22 +215,30 @@ pub(crate) fn validate(
         }));
     }
     let cv = a_model.is_some() || base_model.is_some();
-    let horizon = match net {
-        Net::A(m) => m.config().horizon,
-        Net::Baseline(m) => m.config().horizon,
-        Net::B(_) => 0,
+    let table1 = s.table1.summary();
+    let at = |key: usize, fde: bool| {
+        table1
+            .per_horizon
+            .get(&key)
+            .map(|&(ade, f)| if fde { f } else { ade })
     };
-    let at = |sum: f64, steps: usize| (cv && horizon >= steps).then_some(sum / n);
+    let mut per_class: BTreeMap<String, [f64; 4]> = BTreeMap::new();
+    for ((class, key), &(ade, fde, _)) in &table1.per_class {
+        let v = per_class.entry(class.clone()).or_insert([f64::NAN; 4]);
+        let i = usize::from(*key == 50);
+        (v[i], v[2 + i]) = (ade, fde);
+    }
     Ok(Some(ValMetrics {
         val_loss: s.loss / n,
         min_ade: s.ade / n,
         min_fde: s.fde / n,
         min_ade_10hz: s.ade10 / n,
         min_fde_10hz: s.fde10 / n,
-        min_ade_3s: at(s.ade3, 30),
-        min_fde_3s: at(s.fde3, 30),
-        min_ade_5s: at(s.ade5, 50),
-        min_fde_5s: at(s.fde5, 50),
+        min_ade_3s: at(30, false),
+        min_fde_3s: at(30, true),
+        min_ade_5s: at(50, false),
+        min_fde_5s: at(50, true),
+        table1_per_class: (!per_class.is_empty()).then_some(per_class),
         cv_min_ade: cv.then_some(s.cv_ade / n),
         cv_min_fde: cv.then_some(s.cv_fde / n),
         cv_min_ade_10hz: cv.then_some(s.cv_ade10 / n),
@@ -251,51 +266,12 @@ pub fn evaluate(
     validate(net, &mut loader, max_batches, Objective::Motion, device)
 }
 
-/// Linear interpolation of predicted points at `steps` (0-based future steps) to every step
-/// `0..horizon`, starting from `origin` at step −1. points: [P][2] -> [horizon][2]
-pub fn upsample(
-    origin: [f64; 2],
-    steps: &[usize],
-    points: &[[f64; 2]],
-    horizon: usize,
-) -> Vec<[f64; 2]> {
-    let mut out = Vec::with_capacity(horizon);
-    let mut prev_t = -1.0f64;
-    let mut prev = origin;
-    let mut k = 0;
-    for t in 0..horizon {
-        while k < steps.len() && steps[k] < t {
-            prev_t = steps[k] as f64;
-            prev = points[k];
-            k += 1;
-        }
-        if k == steps.len() {
-            out.push(prev);
-            continue;
-        }
-        let (t1, p1) = (steps[k] as f64, points[k]);
-        let w = (t as f64 - prev_t) / (t1 - prev_t);
-        out.push([
-            prev[0] + w * (p1[0] - prev[0]),
-            prev[1] + w * (p1[1] - prev[1]),
-        ]);
-    }
-    out
-}
+/// Seconds per track step (10 Hz).
+const STEP_S: f64 = 0.1;
 
-/// The constant-velocity path from the last two history points. hist: [T][2] -> [horizon][2]
-pub fn constant_velocity(hist: &[[f64; 2]], horizon: usize) -> Vec<[f64; 2]> {
-    let n = hist.len();
-    let last = hist[n - 1];
-    let v = if n >= 2 {
-        [last[0] - hist[n - 2][0], last[1] - hist[n - 2][1]]
-    } else {
-        [0.0, 0.0]
-    };
-    (1..=horizon)
-        .map(|t| [last[0] + v[0] * t as f64, last[1] + v[1] * t as f64])
-        .collect()
-}
+/// The classes of Table 1 by the target's ego token type / 2 (0/1 vehicle, 2/3 pedestrian,
+/// 4/5 cyclist).
+const TABLE1_CLASSES: [&str; 3] = ["vehicle", "pedestrian", "cyclist"];
 
 /// Motion outputs of a variant-A-style network on one batch, on the host.
 struct MotionOut {
@@ -350,24 +326,34 @@ fn eval_a_batch(out: &MotionOut, b: &ABatch, s: &mut Sums) -> Result<()> {
         let origin = hist[hist_len - 1];
         let up: Vec<Vec<[f64; 2]>> = modes
             .iter()
-            .map(|md| upsample(origin, steps, md, h))
+            .map(|md| metrics::resample::upsample(origin, steps, md, h))
             .collect();
         let gt_h: Vec<[f64; 2]> = (0..h).map(gt_at).collect();
         let av_h: Vec<f64> = (0..h).map(av_at).collect();
         let dense = l5kit_metrics(&gt_h, &up, &conf, &av_h, h)?;
-        // the paper's 3 s / 5 s horizons: prefixes of the 10 Hz paths (none without ground truth)
-        for (len, ade, fde) in [
-            (30usize, &mut s.ade3, &mut s.fde3),
-            (50, &mut s.ade5, &mut s.fde5),
-        ] {
-            if h >= len {
-                let pre: Vec<Vec<[f64; 2]>> = up.iter().map(|m| m[..len].to_vec()).collect();
-                let r = l5kit_metrics(&gt_h[..len], &pre, &conf, &av_h[..len], len)?;
-                *ade += r.min_ade;
-                *fde += r.min_fde;
+        // Table 1: the predicted points up to 3 s / 5 s against the ground truth at those
+        // steps, per class (none without a point there or ground truth that far).
+        let class = TABLE1_CLASSES.get(b.ego_idx[(i + 1) * hist_len - 1] as usize / 2);
+        for (key, last_step) in [(30usize, 29usize), (50, 49)] {
+            let n = steps.iter().take_while(|&&t| t <= last_step).count();
+            if let Some(class) = class
+                && n > 0
+                && t_gt > last_step
+            {
+                let pre: Vec<Vec<[f64; 2]>> = modes.iter().map(|m| m[..n].to_vec()).collect();
+                let r = l5kit_metrics(&gt_p[..n], &pre, &conf, &av_p[..n], n)?;
+                s.table1.add(class, key, &r);
             }
         }
-        let cv = constant_velocity(&hist, h);
+        // The predictors' constant-velocity baseline, in the target frame: the target is at
+        // the origin, valid now, heading along +x.
+        let cv = CurrentMotion {
+            position: [0.0, 0.0],
+            velocity: [b.ego_velocity[2 * i] as f64, b.ego_velocity[2 * i + 1] as f64],
+            heading: 0.0,
+            lead_steps: 0,
+        }
+        .constant_velocity(h, STEP_S);
         let cv_p: Vec<[f64; 2]> = steps.iter().map(|&t| cv[t]).collect();
         let cv_points = l5kit_metrics(&gt_p, &[cv_p], &[1.0], &av_p, p)?;
         let cv_dense = l5kit_metrics(&gt_h, &[cv], &[1.0], &av_h, h)?;
@@ -382,25 +368,4 @@ fn eval_a_batch(out: &MotionOut, b: &ABatch, s: &mut Sums) -> Result<()> {
         s.n += 1;
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn upsample_interpolates_from_the_origin_and_hits_the_points() {
-        let up = upsample([0.0, 0.0], &[4, 9], &[[5.0, 0.0], [10.0, 5.0]], 10);
-        assert_eq!(up.len(), 10);
-        assert_eq!(up[4], [5.0, 0.0]);
-        assert_eq!(up[9], [10.0, 5.0]);
-        assert!((up[0][0] - 1.0).abs() < 1e-12);
-        assert!((up[6][1] - 2.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn constant_velocity_extends_the_last_step() {
-        let cv = constant_velocity(&[[0.0, 0.0], [1.0, 0.5]], 3);
-        assert_eq!(cv, vec![[2.0, 1.0], [3.0, 1.5], [4.0, 2.0]]);
-    }
 }

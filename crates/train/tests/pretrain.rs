@@ -204,8 +204,8 @@ fn training_fraction_is_a_nested_scene_subset_and_view_b_moves_real_tokens_only(
     let cfg = tiny(1).data;
     let world = synth::SynthConfig::default();
     let (all, _) = synthetic_rows(&world, 9, 0, 40, &cfg).unwrap();
-    let scenes = |rows: &[train::data::ARow]| {
-        let mut s: Vec<String> = rows.iter().map(|r| r.scenario_id.clone()).collect();
+    let scenes = |rows: &[features::stream::ABatch]| {
+        let mut s: Vec<String> = rows.iter().map(|r| r.scenario_id[0].clone()).collect();
         s.dedup();
         s
     };
@@ -222,8 +222,8 @@ fn training_fraction_is_a_nested_scene_subset_and_view_b_moves_real_tokens_only(
     assert!(eighth.iter().all(|s| half.contains(s)));
 
     // view B: a rotation of at most 10 degrees about the target plus at most 1 m per axis
-    let refs: Vec<&train::data::ARow> = all.iter().take(8).collect();
-    let mut b = train::data::batch_of_rows(&refs);
+    let refs: Vec<&features::stream::ABatch> = all.iter().take(8).collect();
+    let mut b = features::stream::ABatch::concat(&refs);
     add_view_b(&mut b, 1, 0);
     let vb = b.env_pos_b.clone().unwrap();
     let mut moved = 0;
@@ -240,7 +240,7 @@ fn training_fraction_is_a_nested_scene_subset_and_view_b_moves_real_tokens_only(
         moved += usize::from((u, v) != (x, y));
     }
     assert!(moved > 0);
-    let mut again = train::data::batch_of_rows(&refs);
+    let mut again = features::stream::ABatch::concat(&refs);
     add_view_b(&mut again, 1, 0);
     assert_eq!(
         again.env_pos_b, b.env_pos_b,

@@ -1,18 +1,24 @@
 //! `redmotion demo`: the first thing a new user runs. Generates a synthetic world (train,
 //! validation and held-out splits), trains a small RedMotion (variant A, or with `--variant b`
-//! the tra-dec variant B) on the CPU for a bounded time, evaluates it and the
-//! constant-velocity baseline on the held-out split with the official WOMD metrics, renders
-//! held-out scenes with its predictions, and writes `report.json`.
+//! the tra-dec variant B) on the CPU for a fixed number of steps, evaluates it and two
+//! baselines on the held-out split with the official WOMD metrics, renders held-out scenes with
+//! its predictions, and writes `report.json`.
+//!
+//! The baselines: constant velocity (one mode) and the multimodal kinematic baseline (six
+//! manoeuvres scored by a fixed prior), so that six modes alone cannot explain the model's
+//! K = 6 numbers; the most confident mode of each (K = 1) is scored too.
 //!
 //! The validation split picks the best checkpoint; the held-out split is only used for the
-//! final numbers, so they are not tuned on.
+//! final numbers, so they are not tuned on. Training is bounded by a step budget (the minutes
+//! are only a guard), so the same seed and thread count give the same report everywhere, apart
+//! from its `timing` section.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use predict::evaluate::Evaluation;
-use predict::{ConstantVelocity, Predictor};
+use predict::{ConstantVelocity, KinematicModes, Predictor};
 use scene::Scenario;
 use serde_json::json;
 
@@ -21,9 +27,14 @@ pub struct Args {
     /// Output folder (data, training run, pictures, report.json).
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
-    /// Training budget in minutes (the whole demo takes about a minute more).
-    #[arg(long, default_value_t = 8.0)]
-    pub minutes: f64,
+    /// Training steps (default: the preset's `limits.max_steps`, 3000 for variant A and 700
+    /// for B, about 7 minutes each on a 2-core VM).
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// A guard on the training time in minutes: a run stopped by it is not reproducible (the
+    /// report says so).
+    #[arg(long, default_value_t = 30.0)]
+    pub max_minutes: f64,
     /// Synthetic training scenes.
     #[arg(long, default_value_t = 400)]
     pub train_scenes: usize,
@@ -93,28 +104,52 @@ fn write_split(world: &synth::SynthConfig, seed: u64, split: &Split) -> Result<V
     Ok(scenes)
 }
 
-/// WOMD metrics and forecasts of `predictor` on the held-out scenes.
+/// The held-out metrics of one predictor: K = 6 (the challenge) and its most confident mode
+/// alone (K = 1).
+struct Scored {
+    six: Evaluation,
+    top1: Evaluation,
+}
+
+/// WOMD metrics of `predictor` on the held-out scenes, and its forecasts.
 fn evaluate_on(
     predictor: &dyn Predictor,
     scenes: &[Scenario],
-) -> Result<(Evaluation, Vec<predict::SceneForecast>)> {
+) -> Result<(Scored, Vec<predict::SceneForecast>)> {
     let config = metrics::MotionMetricsConfig::challenge();
-    Ok(predict::evaluate::evaluate(
-        predictor,
-        scenes,
-        &config,
-        &mut |_| {},
-    )?)
+    let (six, forecasts) = predict::evaluate::evaluate(predictor, scenes, &config, &mut |_| {})?;
+    // Modes are sorted by confidence, and only the first `max_predictions` count.
+    let top1_config = metrics::MotionMetricsConfig {
+        max_predictions: 1,
+        ..config
+    };
+    let mut top1 = predict::evaluate::Evaluator::new(&top1_config, false)?;
+    top1.add_forecasts(scenes, forecasts.clone())?;
+    Ok((
+        Scored {
+            six,
+            top1: top1.finish(),
+        },
+        forecasts,
+    ))
 }
 
-fn summary_json(e: &Evaluation) -> serde_json::Value {
+fn summary_json(s: &Scored) -> serde_json::Value {
     json!({
-        "min_ade": e.min_ade(),
-        "min_fde": e.min_fde(),
-        "miss_rate": e.miss_rate(),
-        "metrics": e.to_json(),
+        "min_ade": s.six.min_ade(),
+        "min_fde": s.six.min_fde(),
+        "miss_rate": s.six.miss_rate(),
+        "map": s.six.map(),
+        "soft_map": s.six.soft_map(),
+        "top1_min_ade": s.top1.min_ade(),
+        "top1_min_fde": s.top1.min_fde(),
+        "metrics": s.six.to_json(),
     })
 }
+
+/// The demo's claim: at K = 6 the model's minADE is at most this share of the multimodal
+/// kinematic baseline's, and its most confident mode beats constant velocity.
+const MULTIMODAL_RATIO_TARGET: f64 = 0.7;
 
 fn rel(out: &Path, p: &Path) -> String {
     p.strip_prefix(out).unwrap_or(p).display().to_string()
@@ -168,7 +203,17 @@ pub fn run(args: Args) -> Result<()> {
         .unwrap_or_else(|| args.variant.preset().to_string());
     let mut config =
         train::TrainConfig::from_name_or_file(&config_name)?.with_overrides(&args.sets)?;
-    config.limits.max_minutes = Some(args.minutes);
+    if let Some(steps) = args.steps {
+        config.limits.max_steps = Some(steps);
+    }
+    let Some(steps) = config.limits.max_steps else {
+        anyhow::bail!(
+            "the configuration {config_name} sets no limits.max_steps; give --steps (the demo \
+             trains for a step budget)"
+        );
+    };
+    config.limits.epochs = None;
+    config.limits.max_minutes = Some(args.max_minutes);
     let expected = match args.variant {
         DemoVariant::A => "a",
         DemoVariant::B => "b",
@@ -191,14 +236,22 @@ pub fn run(args: Args) -> Result<()> {
             .with_context(|| format!("removing the previous run {}", run_dir.display()))?;
     }
     eprintln!(
-        "[2/5] training {} ({}) for at most {:.1} min -> {}",
+        "[2/5] training {} ({}) for {steps} steps (guard: {:.0} min) -> {}",
         config.preset,
         config.variant(),
-        args.minutes,
+        args.max_minutes,
         run_dir.display()
     );
     let summary =
         train::run(&config, &data, &run_dir, &train::RunOptions::default()).context("training")?;
+    let reproducible = summary.stop == train::StopReason::MaxSteps;
+    if !reproducible {
+        eprintln!(
+            "warning: training stopped at step {} of {steps} ({:?}): this report depends on the \
+             machine's speed",
+            summary.steps, summary.stop
+        );
+    }
 
     // 3. Held-out evaluation of the best checkpoint and of the baseline.
     eprintln!(
@@ -215,7 +268,10 @@ pub fn run(args: Args) -> Result<()> {
     )?;
     let (model_eval, forecasts) = evaluate_on(predictor.as_ref(), &heldout)?;
     let (cv_eval, _) = evaluate_on(&ConstantVelocity::default(), &heldout)?;
-    let ratio = model_eval.min_ade() / cv_eval.min_ade();
+    let (kin_eval, _) = evaluate_on(&KinematicModes::default(), &heldout)?;
+    let ratio = model_eval.six.min_ade() / kin_eval.six.min_ade();
+    let top1_beats_cv = model_eval.top1.min_ade() < cv_eval.six.min_ade();
+    let learned = ratio <= MULTIMODAL_RATIO_TARGET && top1_beats_cv;
 
     // 4. Pictures of held-out scenes with the model's predictions.
     eprintln!(
@@ -239,39 +295,48 @@ pub fn run(args: Args) -> Result<()> {
         pictures.push(path);
     }
 
-    // 5. The report.
+    // 5. The report: everything but `timing` is a function of the arguments and the thread
+    // count.
     let total_s = started.elapsed().as_secs_f64();
     let report = json!({
         "out_dir": out,
-        "wall_s": total_s,
         "synthetic_world": {
             "seed": args.seed,
             "train_scenes": args.train_scenes,
             "val_scenes": args.val_scenes,
             "heldout_scenes": args.heldout_scenes,
             "data_dir": out.join("data"),
-            "generate_s": synth_s,
         },
         "training": {
             "run_dir": summary.run_dir,
             "variant": config.variant(),
             "preset": config.preset,
             "parameters": summary.num_params,
+            "step_budget": steps,
             "steps": summary.steps,
             "samples": summary.samples,
-            "wall_s": summary.wall_s,
-            "samples_per_s": summary.samples_per_s,
             "stop": summary.stop,
+            "reproducible": reproducible,
+            "threads": rayon::current_num_threads(),
             "best": summary.best,
             "curve_png": summary.curve_png,
         },
         "model": summary_json(&model_eval),
         "model_fallbacks": predictor.fallbacks(),
         "constant_velocity": summary_json(&cv_eval),
-        "ratio": ratio,
-        "ratio_target": 0.7,
-        "learned": ratio <= 0.7,
+        "multimodal_baseline": summary_json(&kin_eval),
+        "min_ade_ratio_to_multimodal": ratio,
+        "ratio_target": MULTIMODAL_RATIO_TARGET,
+        "top1_min_ade_below_constant_velocity": top1_beats_cv,
+        "learned": learned,
         "renders": pictures,
+        "timing": {
+            "wall_s": total_s,
+            "generate_s": synth_s,
+            "training_wall_s": summary.wall_s,
+            "samples_per_s": summary.samples_per_s,
+            "steps_per_s": summary.steps_this_run as f64 / summary.wall_s.max(1e-9),
+        },
     });
     let report_path = out.join("report.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)? + "\n")
@@ -292,22 +357,35 @@ pub fn run(args: Args) -> Result<()> {
         "held-out split ({} scenes), WOMD metrics, mean over the breakdowns:\n",
         heldout.len()
     ));
-    text.push_str("                         minADE   minFDE   miss rate\n");
+    text.push_str(&format!("{:25}{:-^44}  {:-^16}\n", "", " K = 6 ", " K = 1 "));
+    text.push_str(&format!(
+        "{:25}{:>7}  {:>7}  {:>9}  {:>5}  {:>8}  {:>7}  {:>7}\n",
+        "", "minADE", "minFDE", "miss rate", "mAP", "soft mAP", "minADE", "minFDE"
+    ));
     let model_name = format!("RedMotion ({})", config.preset);
     for (name, e) in [
         (model_name.as_str(), &model_eval),
         ("constant velocity", &cv_eval),
+        ("kinematic, 6 modes", &kin_eval),
     ] {
         text.push_str(&format!(
-            "  {name:<22} {:>7.3}  {:>7.3}  {:>9.3}\n",
-            e.min_ade(),
-            e.min_fde(),
-            e.miss_rate()
+            "  {name:<22} {:>7.3}  {:>7.3}  {:>9.3}  {:>5.3}  {:>8.3}  {:>7.3}  {:>7.3}\n",
+            e.six.min_ade(),
+            e.six.min_fde(),
+            e.six.miss_rate(),
+            e.six.map(),
+            e.six.soft_map(),
+            e.top1.min_ade(),
+            e.top1.min_fde(),
         ));
     }
     text.push_str(&format!(
-        "\nminADE ratio model / constant velocity: {ratio:.3} ({} the 0.7 target)\n\n",
-        if ratio <= 0.7 { "meets" } else { "MISSES" }
+        "\nK = 6 minADE ratio model / kinematic baseline: {ratio:.3} ({} the {MULTIMODAL_RATIO_TARGET} target)\n\
+         K = 1 minADE model {:.3} vs constant velocity {:.3} ({})\n\n",
+        if ratio <= MULTIMODAL_RATIO_TARGET { "meets" } else { "MISSES" },
+        model_eval.top1.min_ade(),
+        cv_eval.six.min_ade(),
+        if top1_beats_cv { "below" } else { "NOT below" },
     ));
     text.push_str(&format!("  data        {}\n", rel(&out, &out.join("data"))));
     text.push_str(&format!("  run         {}\n", rel(&out, &summary.run_dir)));

@@ -72,6 +72,9 @@ pub struct VectorSample {
     pub gt_future_avail: Vec<i64>,
     /// `[80]` future positions in the world frame (invalid steps keep the source fill).
     pub gt_future_world: Vec<[f32; 2]>,
+    /// The target's recorded velocity at the current step in the target frame (m/s), for the
+    /// constant-velocity baseline of validation ([`crate::kinematics`]).
+    pub velocity: [f32; 2],
 }
 
 /// The slots that become samples under `selection`, in sample order.
@@ -287,5 +290,10 @@ fn vectorize_target(ex: &ExampleArrays, rows: &SceneRows, index: usize, a: usize
         gt_future,
         gt_future_avail,
         gt_future_world,
+        velocity: {
+            // speed and direction of travel (not of the box) relative to the frame's heading
+            let (speed, angle) = (ex.speed[cur] as f64, (ex.vel_yaw[cur] - psi) as f64);
+            [(speed * angle.cos()) as f32, (speed * angle.sin()) as f32]
+        },
     }
 }
