@@ -22,13 +22,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+use features::stream::ABatch;
 use model::baseline::{BaselineConfig, BaselinePretrain};
 use model::{ModelConfig, Projector};
 use serde::{Deserialize, Serialize};
 use train::config::{Objective, Targets};
-use features::stream::ABatch;
 use train::data::{DataSource, synthetic_rows};
-use train::net::Net;
+use train::net::TrainedNetwork;
 use train::{LoadedModel, RunOptions, TrainConfig, TrainData};
 
 use crate::error::{ExperimentError, Result};
@@ -404,7 +404,12 @@ pub fn run(settings: &Settings, out: &Path, log: &mut dyn FnMut(&str)) -> Result
     std::fs::create_dir_all(out).map_err(|e| ExperimentError::io(out, e))?;
     let s = settings;
     let [test, val, train] = split_ranges(s);
-    let test_rows = rows(s, test.start, test.end - test.start, Targets::TracksToPredict)?;
+    let test_rows = rows(
+        s,
+        test.start,
+        test.end - test.start,
+        Targets::TracksToPredict,
+    )?;
     let val_rows = rows(s, val.start, val.end - val.start, Targets::TracksToPredict)?;
     let train_rows = rows(s, train.start, train.end - train.start, s.base.data.targets)?;
     let finetune_samples = train_rows
@@ -540,9 +545,9 @@ fn run_replica(
     let last = ft_dir.join("checkpoints").join("last");
     let net =
         match train::load_model(&last, None).map_err(ExperimentError::train(ctx("loading")))? {
-            LoadedModel::A { model, .. } => Net::A(model),
-            LoadedModel::B { model, .. } => Net::B(model),
-            LoadedModel::Baseline { model, .. } => Net::Baseline(model),
+            LoadedModel::A { model, .. } => TrainedNetwork::A(model),
+            LoadedModel::B { model, .. } => TrainedNetwork::B(model),
+            LoadedModel::Baseline { model, .. } => TrainedNetwork::Baseline(model),
         };
     let held_out = DataSource::Rows(test_rows.clone());
     let m = train::validate::evaluate(&net, &finetune, &held_out, 0, &model::cpu())
@@ -739,7 +744,10 @@ mod tests {
             s.train_scenes = train;
             let [test, val, tr] = split_ranges(&s);
             assert_eq!(test, held_out);
-            assert!(test.end <= val.start && val.end <= tr.start, "{test:?} {val:?} {tr:?}");
+            assert!(
+                test.end <= val.start && val.end <= tr.start,
+                "{test:?} {val:?} {tr:?}"
+            );
             assert_eq!(tr.end - tr.start, train);
         }
     }

@@ -239,7 +239,12 @@ mod tests {
         // Constant velocity: 80 m ahead.
         assert!((end(0)[0] - 81.0).abs() < 1e-9 && (end(0)[1] - 2.0).abs() < 1e-9);
         // Left ends left of the line, right ends right of it, both after a quarter turn.
-        assert!(end(1)[1] > 20.0 && end(2)[1] < -16.0, "{:?} {:?}", end(1), end(2));
+        assert!(
+            end(1)[1] > 20.0 && end(2)[1] < -16.0,
+            "{:?} {:?}",
+            end(1),
+            end(2)
+        );
         let last_dir = |i: usize| {
             let (a, b) = (modes[i].1[78], modes[i].1[79]);
             (b[1] - a[1]).atan2(b[0] - a[0])

@@ -43,7 +43,7 @@ pub enum MetricsError {
     /// The submission failed validation; the report lists every problem.
     #[error("submission has {} error(s); first: {}", report.error_count(), report.first_error_text())]
     InvalidSubmission {
-        report: Box<crate::validate::ValidationReport>,
+        report: Box<crate::problems::ValidationReport>,
     },
     /// A scene reader failed.
     #[error(transparent)]

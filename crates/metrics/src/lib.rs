@@ -11,7 +11,7 @@
 //! - [`nms`]: MTR-style NMS reducing more proposals to the 6 the challenge takes.
 //! - [`resample`]: predicted points back to every track step (the one upsampling).
 //! - [`submission`]: WOMD submission protos, `.binproto` and `.tar.gz` files; AV2 parquet.
-//! - [`validate`]: the submission validator.
+//! - [`validate`]: the submission validator; [`problems`]: what it reports.
 //! - [`op`]: the official `motion_metrics` op's interface on plain tensors.
 //! - [`evaluate`]: file-level and in-memory entry points for the CLI and training code.
 
@@ -27,6 +27,7 @@ pub mod mpa;
 pub mod nms;
 pub mod op;
 pub mod prediction;
+pub mod problems;
 pub mod report;
 pub mod resample;
 pub mod submission;

@@ -47,10 +47,7 @@ mod tests {
     fn full_rate_is_the_identity_and_the_last_point_is_held() {
         let p = vec![[1.0, 0.0], [2.0, 0.0], [3.0, 0.0]];
         assert_eq!(upsample([0.0, 0.0], &[0, 1, 2], &p, 3), p);
-        assert_eq!(
-            upsample([0.0, 0.0], &[0, 1, 2], &p, 4)[3],
-            [3.0, 0.0]
-        );
+        assert_eq!(upsample([0.0, 0.0], &[0, 1, 2], &p, 4)[3], [3.0, 0.0]);
     }
 
     #[test]
@@ -71,7 +68,12 @@ mod tests {
     #[test]
     fn irregular_steps_as_the_three_point_head() {
         // The 3 s / 5 s / 8 s head of the paper's three-point variant.
-        let up = upsample([0.0, 0.0], &[29, 49, 79], &[[30.0, 0.0], [50.0, 0.0], [80.0, 0.0]], 80);
+        let up = upsample(
+            [0.0, 0.0],
+            &[29, 49, 79],
+            &[[30.0, 0.0], [50.0, 0.0], [80.0, 0.0]],
+            80,
+        );
         for (s, q) in up.iter().enumerate() {
             assert!((q[0] - (s as f64 + 1.0)).abs() < 1e-9, "step {s}: {q:?}");
         }

@@ -17,7 +17,7 @@ use crate::error::{ModelError, Result};
 use crate::inputs::ModelAInputs;
 use crate::masks::LocalMask;
 use crate::model_a::{ABatch, LocalLayer};
-use crate::nn::{Dropout, Emb, Lin, Norm, PostNormLayer, host};
+use crate::nn::{Dropout, Embedding, LayerNorm, Linear, PostNormLayer, from_host};
 use crate::pretrain_baselines::BaselineHeads;
 use crate::weights::{Named, ParamVisitor, join};
 
@@ -332,8 +332,8 @@ pub(crate) fn visit_layers<V: ParamVisitor>(layers: &mut [LocalLayer], prefix: &
 /// Linear(6 → D) → block-local layers. Also the GraphDINO teacher's architecture.
 #[derive(Module, Debug)]
 pub(crate) struct EnvEncoder {
-    embedding: Emb,
-    to_dim: Lin,
+    embedding: Embedding,
+    to_dim: Linear,
     pub(crate) layers: Vec<LocalLayer>,
 }
 
@@ -342,13 +342,13 @@ impl EnvEncoder {
         // 11 token types, the last (10) is the pad type; nn.Embedding(padding_idx = -1) starts
         // with a zero pad row
         let (types, width) = (11, 4);
-        let mut embedding = Emb::new(types, width, device);
+        let mut embedding = Embedding::new(types, width, device);
         let mut w = crate::to_vec(embedding.w.val());
         w[(types - 1) * width..].iter_mut().for_each(|x| *x = 0.0);
-        embedding.w = Param::from_tensor(host(w, [types, width], device));
+        embedding.w = Param::from_tensor(from_host(w, [types, width], device));
         Self {
             embedding,
-            to_dim: Lin::new(6, c.dim, true, device),
+            to_dim: Linear::new(6, c.dim, true, device),
             layers: (0..c.env_layers)
                 .map(|_| LocalLayer::new(c.dim, c.window, c.env_ffn, device))
                 .collect(),
@@ -406,13 +406,13 @@ pub struct BaselineOutput {
 #[derive(Module, Debug)]
 pub struct BaselineModel {
     pub(crate) road_env_encoder: EnvEncoder,
-    traj_embedding: Emb,
-    traj_to_dim: Lin,
+    traj_embedding: Embedding,
+    traj_to_dim: Linear,
     traj_layers: Vec<PostNormLayer>,
-    traj_linear: Lin,
+    traj_linear: Linear,
     fusion_layers: Vec<PostNormLayer>,
-    head_norm: Norm,
-    head: Lin,
+    head_norm: LayerNorm,
+    head: Linear,
     /// Heads of [`BaselineConfig::pretrain`] (no part in the motion forward).
     pub(crate) heads: BaselineHeads,
     #[module(skip)]
@@ -453,17 +453,17 @@ impl BaselineModel {
         let heads = BaselineHeads::new(c, &road_env_encoder, device);
         Ok(Self {
             road_env_encoder,
-            traj_embedding: Emb::new(6, 4, device),
-            traj_to_dim: Lin::new(7, c.traj_dim, true, device),
+            traj_embedding: Embedding::new(6, 4, device),
+            traj_to_dim: Linear::new(7, c.traj_dim, true, device),
             traj_layers: (0..c.traj_layers)
                 .map(|_| PostNormLayer::new(c.traj_dim, c.traj_heads, c.traj_ffn, device))
                 .collect(),
-            traj_linear: Lin::new(c.traj_dim, c.dim, true, device),
+            traj_linear: Linear::new(c.traj_dim, c.dim, true, device),
             fusion_layers: (0..c.fusion_layers)
                 .map(|_| PostNormLayer::new(c.dim, c.fusion_heads, c.fusion_ffn, device))
                 .collect(),
-            head_norm: Norm::new(c.dim, 1e-6, device),
-            head: Lin::new(
+            head_norm: LayerNorm::new(c.dim, 1e-6, device),
+            head: Linear::new(
                 c.dim,
                 c.proposals + c.proposals * 2 * c.n_points(),
                 true,

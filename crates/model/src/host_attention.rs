@@ -51,7 +51,7 @@ impl Bias {
 
 /// Host values of an f32 tensor (`crate::to_vec` would turn a wrong dtype into an empty vector;
 /// here it is a bug, excluded by `applies`).
-fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+fn host_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .try_into_vec::<f32>()
         .expect("attention inputs are f32 (checked by `applies`)")
@@ -91,13 +91,13 @@ pub(crate) fn attention(
     let bias = bias.map(|t| {
         let dims = t.dims();
         let bias = Bias {
-            data: host(t),
+            data: host_values(t),
             dims,
         };
         assert_eq!(dims[3], lk, "bias key length");
         bias
     });
-    let (q, k, v) = (host(q), host(k), host(v));
+    let (q, k, v) = (host_values(q), host_values(k), host_values(v));
     let scale = 1.0 / (dh as f32).sqrt();
     let mut out = vec![0f32; b * h * lq * dv];
     if lq * dv > 0 {
@@ -141,8 +141,8 @@ pub(crate) fn block_local_attention(
     // Checked in release builds too: a mis-shaped mask would be half-applied silently.
     assert_eq!(w * s, n, "tokens {n} not a multiple of the window {s}");
     assert_eq!(mask_bias.dims(), [b, w, 1, 3 * s], "mask_bias shape");
-    let mask = host(mask_bias);
-    let (q, k, v) = (host(q), host(k), host(v));
+    let mask = host_values(mask_bias);
+    let (q, k, v) = (host_values(q), host_values(k), host_values(v));
     let scale = 1.0 / (d as f32).sqrt();
     let mut out = vec![0f32; b * n * d];
     out.par_chunks_mut(s * d).enumerate().for_each_init(
@@ -207,11 +207,11 @@ pub(crate) fn packed_attention(
 ) -> Tensor<3> {
     let device = q.device();
     let [b, lq, cq] = q.dims();
-    let qh = host(q);
+    let qh = host_values(q);
     let (kvh, lk, ckv) = match kv {
         Some(t) => {
             let [_, lk, c] = t.dims();
-            (Some(host(t)), lk, c)
+            (Some(host_values(t)), lk, c)
         }
         None => (None, lq, cq),
     };
@@ -219,7 +219,7 @@ pub(crate) fn packed_attention(
     let bias = bias.map(|t| {
         let dims = t.dims();
         Bias {
-            data: host(t),
+            data: host_values(t),
             dims,
         }
     });
@@ -272,8 +272,8 @@ pub(crate) fn local_mha_attention(
     assert_eq!(w * s, n, "tokens {n} not a multiple of the window {s}");
     assert_eq!(inv_freq.len(), half, "rotary frequencies");
     assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s], "mask_bias shape");
-    let mask = host(mask_bias);
-    let x = host(qkv);
+    let mask = host_values(mask_bias);
+    let x = host_values(qkv);
     // cos/sin for window positions 0..3s, [3s, dh] (both halves use the same frequencies)
     let (mut cos, mut sin) = (vec![0f32; 3 * s * dh], vec![0f32; 3 * s * dh]);
     for t in 0..3 * s {

@@ -4,7 +4,7 @@ use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor};
 
 use crate::error::{ModelError, Result};
-use crate::nn::host;
+use crate::nn::from_host;
 
 /// `-log Σ_k exp(x_k)` over `dim` 1 with the max trick. x: [B, K] -> [B]
 fn neg_logsumexp(x: Tensor<2>) -> Tensor<1> {
@@ -77,7 +77,7 @@ pub fn barlow_twins(z_a: Tensor<2>, z_b: Tensor<2>, lambda: f32, n: usize) -> Te
     for i in 0..z {
         eye[i * z + i] = 1.0;
     }
-    let eye: Tensor<2> = host(eye, [z, z], &device);
+    let eye: Tensor<2> = from_host(eye, [z, z], &device);
     let diag = (c.clone() * eye.clone()).sum_dim(1);
     let on = (diag.sub_scalar(1.0)).square().sum();
     let off = (c.square() * (eye.neg().add_scalar(1.0))).sum();
@@ -173,9 +173,9 @@ pub fn hptr_nll(
             }
         }
     }
-    let oh: Tensor<2> = host(onehot, [a, k], device);
-    let sw: Tensor<2> = host(step_w, [a, t], device);
-    let gt: Tensor<3> = host(gt_pos.to_vec(), [a, t, 2], device);
+    let oh: Tensor<2> = from_host(onehot, [a, k], device);
+    let sw: Tensor<2> = from_host(step_w, [a, t], device);
+    let gt: Tensor<3> = from_host(gt_pos.to_vec(), [a, t, 2], device);
     // winner's prediction: [A, T, 5]
     let pw = (pred * oh.clone().reshape([a, k, 1, 1]))
         .sum_dim(1)

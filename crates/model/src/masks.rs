@@ -2,9 +2,7 @@
 //!
 //! Memory stays O(tokens x window): the local biases are per window, never tokens x tokens.
 
-use burn::tensor::{Device, Tensor};
-
-use crate::nn::{HptrMask, host};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// The fill value of masked local-attention logits. The reference (`local-attention`) uses
 /// `-torch.finfo(float32).max`, which rounds to `-inf` in bf16 and f16 and turns a window whose
@@ -40,8 +38,8 @@ fn local_mask<const D: usize>(bias: Vec<f32>, shape: [usize; D], device: &Device
         .map(|&b| if b == 0.0 { 1.0 } else { 0.0 })
         .collect();
     LocalMask {
-        bias: host(bias, shape, device),
-        keep: host(keep, shape, device),
+        bias: mask_tensor(bias, shape, device),
+        keep: mask_tensor(keep, shape, device),
     }
 }
 
@@ -110,7 +108,7 @@ pub fn key_bias(blocked: &[bool], b: usize, lk: usize, fill: f32, device: &Devic
         .iter()
         .map(|&x| if x { fill } else { 0.0 })
         .collect();
-    host(v, [b, 1, 1, lk], device)
+    mask_tensor(v, [b, 1, 1, lk], device)
 }
 
 /// HPTR key mask from `valid`: [b, lk] (true = valid key).
@@ -129,13 +127,28 @@ pub(crate) fn hptr_mask(valid: &[bool], b: usize, lk: usize, device: &Device) ->
         }
     }
     HptrMask {
-        bias: host(bias, [b, 1, 1, lk], device),
-        any: host(any, [b, 1, 1], device),
+        bias: mask_tensor(bias, [b, 1, 1, lk], device),
+        any: mask_tensor(any, [b, 1, 1], device),
     }
 }
 
 /// Per-row keep factor [b, l, 1] from `valid`: [b, l].
 pub(crate) fn keep(valid: &[bool], b: usize, l: usize, device: &Device) -> Tensor<3> {
     let v = valid.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect();
-    host(v, [b, l, 1], device)
+    mask_tensor(v, [b, l, 1], device)
+}
+
+/// Key mask for HPTR attention: additive bias (`-inf` at invalid keys, none at all for rows
+/// without a valid key) and a per-row factor that zeroes those rows' outputs.
+#[derive(Clone, Debug)]
+pub(crate) struct HptrMask {
+    /// [B, 1, 1, Lk]
+    pub(crate) bias: Tensor<4>,
+    /// [B, 1, 1]: 1 when the row has at least one valid key, else 0.
+    pub(crate) any: Tensor<3>,
+}
+
+/// A mask tensor from host values (masks are built on the host, then uploaded once).
+fn mask_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
+    Tensor::from_data(TensorData::new(values, shape), device)
 }

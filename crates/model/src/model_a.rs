@@ -9,8 +9,8 @@ use crate::error::{ModelError, Result};
 use crate::inputs::ModelAInputs;
 use crate::masks::{self, LocalMask};
 use crate::nn::{
-    BlockLocalAttn, CrossTransformer, Dropout, Emb, Lin, Norm, PostNormAttn, PostNormFfn,
-    PostNormLayer, constant, host, host_int,
+    BlockLocalAttn, CrossTransformer, Dropout, Embedding, LayerNorm, Linear, PostNormAttn,
+    PostNormFfn, PostNormLayer, constant, from_host, int_from_host,
 };
 use crate::weights::{Layout, Named, ParamVisitor, join};
 
@@ -18,7 +18,7 @@ use crate::weights::{Layout, Named, ParamVisitor, join};
 #[derive(Module, Debug)]
 pub(crate) struct LocalLayer {
     attention: BlockLocalAttn,
-    attention_norm: Norm,
+    attention_norm: LayerNorm,
     feed_forward: PostNormFfn,
 }
 
@@ -27,7 +27,7 @@ impl LocalLayer {
     pub(crate) fn new(d: usize, window: usize, ffn: usize, device: &Device) -> Self {
         Self {
             attention: BlockLocalAttn::new(d, window, device),
-            attention_norm: Norm::new(d, 1e-5, device),
+            attention_norm: LayerNorm::new(d, 1e-5, device),
             feed_forward: PostNormFfn::new(d, ffn, device),
         }
     }
@@ -71,7 +71,7 @@ impl Named for RedDecoderLayer {
 /// Barlow-Twins projector: Linear -> BatchNorm1d -> ReLU -> Linear (`projection_head.{0,1,3}`).
 #[derive(Module, Debug)]
 pub struct ProjectorHead {
-    l1: Lin,
+    l1: Linear,
     bn_g: Param<Tensor<1>>,
     bn_b: Param<Tensor<1>>,
     #[module(skip)]
@@ -80,20 +80,20 @@ pub struct ProjectorHead {
     running_var: Vec<f32>,
     #[module(skip)]
     num_batches_tracked: i64,
-    l2: Lin,
+    l2: Linear,
 }
 
 impl ProjectorHead {
     /// Linear(d_in, hidden) -> BatchNorm1d(hidden) -> ReLU -> Linear(hidden, z).
     pub(crate) fn new(d_in: usize, hidden: usize, z: usize, device: &Device) -> Self {
         Self {
-            l1: Lin::new(d_in, hidden, true, device),
+            l1: Linear::new(d_in, hidden, true, device),
             bn_g: constant([hidden], 1.0, device),
             bn_b: constant([hidden], 0.0, device),
             running_mean: vec![0.0; hidden],
             running_var: vec![1.0; hidden],
             num_batches_tracked: 0,
-            l2: Lin::new(hidden, z, true, device),
+            l2: Linear::new(hidden, z, true, device),
         }
     }
 
@@ -122,7 +122,7 @@ impl ProjectorHead {
                 t[c * hidden + r] = torch_weight[r * d_in + c];
             }
         }
-        self.l1.w = Param::from_tensor(host(t, [d_in, hidden], device));
+        self.l1.w = Param::from_tensor(from_host(t, [d_in, hidden], device));
         self
     }
 
@@ -164,7 +164,7 @@ impl Named for ProjectorHead {
 #[derive(Module, Debug)]
 pub struct PretrainHeads {
     /// `learn_reduction_feats`: Linear(D -> 16) per RED token (learned-ag).
-    learn_reduction_feats: Lin,
+    learn_reduction_feats: Linear,
     /// `projection_head` (absent for [`Projector::None`] and [`Projector::RedMae`]).
     pub projection_head: Option<ProjectorHead>,
     /// red-mae reconstruction decoder (only for [`Projector::RedMae`]).
@@ -187,22 +187,22 @@ impl Named for PretrainHeads {
 /// Model A, `RedMotionCrossFusion`.
 #[derive(Module, Debug)]
 pub struct RedMotionA {
-    env_embedding: Emb,
-    env_to_dim: Lin,
+    env_embedding: Embedding,
+    env_to_dim: Linear,
     env_layers: Vec<LocalLayer>,
-    red_semantic: Emb,
-    red_pos: Emb,
+    red_semantic: Embedding,
+    red_pos: Embedding,
     decoder_layers: Vec<RedDecoderLayer>,
-    decoder_linear: Lin,
-    traj_embedding: Emb,
-    traj_to_dim: Lin,
+    decoder_linear: Linear,
+    traj_embedding: Embedding,
+    traj_to_dim: Linear,
     traj_layers: Vec<PostNormLayer>,
-    traj_linear: Lin,
+    traj_linear: Linear,
     fusion_layers: Vec<PostNormLayer>,
-    fusion_tokens: Emb,
+    fusion_tokens: Embedding,
     cross: CrossTransformer,
-    head_norm: Norm,
-    head: Lin,
+    head_norm: LayerNorm,
+    head: Linear,
     /// Pre-training heads (no part in the fine-tuning forward).
     pub pretrain: PretrainHeads,
     #[module(skip)]
@@ -394,19 +394,19 @@ impl ModelAInputs {
             }
         }
         Ok(ABatch {
-            env_idx: host_int(idx(&self.env_idx), [b, n], device),
-            env_pos: host(pos(&self.env_pos), [b, n, 2], device),
+            env_idx: int_from_host(idx(&self.env_idx), [b, n], device),
+            env_pos: from_host(pos(&self.env_pos), [b, n, 2], device),
             env_idx_b: self
                 .env_idx_b
                 .as_ref()
-                .map(|v| host_int(idx(v), [b, n], device)),
+                .map(|v| int_from_host(idx(v), [b, n], device)),
             env_pos_b: self
                 .env_pos_b
                 .as_ref()
-                .map(|v| host(pos(v), [b, n, 2], device)),
+                .map(|v| from_host(pos(v), [b, n, 2], device)),
             local_mask: masks::block_local_mask(&self.env_mask, b, n, config.window, device),
             red_bias: masks::key_bias(&blocked, b, n, f32::NEG_INFINITY, device),
-            env_valid: host(
+            env_valid: from_host(
                 self.env_mask
                     .iter()
                     .map(|&m| if m { 1.0 } else { 0.0 })
@@ -414,9 +414,9 @@ impl ModelAInputs {
                 [b, n],
                 device,
             ),
-            ego_idx: host_int(idx(&self.ego_idx), [b, t], device),
-            ego_pos: host(pos(&self.ego_pos), [b, t, 2], device),
-            ego_time: host(time, [b, t, 1], device),
+            ego_idx: int_from_host(idx(&self.ego_idx), [b, t], device),
+            ego_pos: from_host(pos(&self.ego_pos), [b, t, 2], device),
+            ego_time: from_host(time, [b, t, 1], device),
             batch: b,
         })
     }
@@ -436,13 +436,13 @@ impl RedMotionA {
             Projector::TrajEnv => 2 * d,
         };
         Ok(Self {
-            env_embedding: Emb::new(11, 4, device),
-            env_to_dim: Lin::new(6, d, true, device),
+            env_embedding: Embedding::new(11, 4, device),
+            env_to_dim: Linear::new(6, d, true, device),
             env_layers: (0..c.env_layers)
                 .map(|_| LocalLayer::new(d, c.window, c.env_ffn, device))
                 .collect(),
-            red_semantic: Emb::new(c.red_tokens, d - c.red_pos_dim, device),
-            red_pos: Emb::new(c.red_tokens, c.red_pos_dim, device),
+            red_semantic: Embedding::new(c.red_tokens, d - c.red_pos_dim, device),
+            red_pos: Embedding::new(c.red_tokens, c.red_pos_dim, device),
             decoder_layers: (0..c.decoder_layers)
                 .map(|_| RedDecoderLayer {
                     self_attn: PostNormAttn::new(d, c.decoder_heads, device),
@@ -450,27 +450,27 @@ impl RedMotionA {
                     feed_forward: PostNormFfn::new(d, c.decoder_ffn, device),
                 })
                 .collect(),
-            decoder_linear: Lin::new(d, d, true, device),
-            traj_embedding: Emb::new(6, 4, device),
-            traj_to_dim: Lin::new(7, d, true, device),
+            decoder_linear: Linear::new(d, d, true, device),
+            traj_embedding: Embedding::new(6, 4, device),
+            traj_to_dim: Linear::new(7, d, true, device),
             traj_layers: (0..c.traj_layers)
                 .map(|_| layer(c.traj_heads, c.traj_ffn))
                 .collect(),
-            traj_linear: Lin::new(d, d, true, device),
+            traj_linear: Linear::new(d, d, true, device),
             fusion_layers: (0..c.fusion_layers)
                 .map(|_| layer(c.fusion_heads, c.fusion_ffn))
                 .collect(),
-            fusion_tokens: Emb::new(2, d, device),
+            fusion_tokens: Embedding::new(2, d, device),
             cross: CrossTransformer::new(d, c.cross_depth, c.cross_heads, true, device),
-            head_norm: Norm::new(d, 1e-6, device),
-            head: Lin::new(
+            head_norm: LayerNorm::new(d, 1e-6, device),
+            head: Linear::new(
                 d,
                 c.proposals + c.proposals * 2 * c.n_points(),
                 true,
                 device,
             ),
             pretrain: PretrainHeads {
-                learn_reduction_feats: Lin::new(d, c.learned_feats, true, device),
+                learn_reduction_feats: Linear::new(d, c.learned_feats, true, device),
                 projection_head: (proj_in > 0)
                     .then(|| ProjectorHead::new(proj_in, c.projector_hidden, c.z_dim, device)),
                 mae: (c.projector == Projector::RedMae)

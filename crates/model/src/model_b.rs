@@ -6,9 +6,10 @@ use burn::tensor::{Device, Tensor};
 use crate::config::ModelBConfig;
 use crate::error::Result;
 use crate::inputs::ModelBInputs;
+use crate::masks::HptrMask;
 use crate::masks::{self, LocalMask};
 use crate::nn::{
-    CrossTransformer, Dropout, GegluFfn, HptrLayer, HptrMask, HptrMlp, LocalMha, host, normal,
+    CrossTransformer, Dropout, GegluFfn, HptrLayer, HptrMlp, LocalMha, from_host, normal,
 };
 use crate::weights::{Layout, Named, ParamVisitor, join};
 
@@ -336,15 +337,15 @@ impl ModelBInputs {
             n_map: m,
             n_tl: l,
             valid: valid.clone(),
-            target_attr: host(self.target_attr.clone(), [nb, t, c.agent_attr], device),
+            target_attr: from_host(self.target_attr.clone(), [nb, t, c.agent_attr], device),
             target_keep: masks::keep(&self.target_valid, nb, t, device),
             target_mask: masks::hptr_mask(&self.target_valid, nb, t, device),
-            other_attr: host(other_attr, [nb, o, c.agent_attr], device),
+            other_attr: from_host(other_attr, [nb, o, c.agent_attr], device),
             other_keep: masks::keep(&other_valid, nb, o, device),
-            map_attr: host(self.map_attr.clone(), [nb, m, p, c.map_attr], device),
-            map_keep: host(bool_f32(&self.map_valid), [nb, m, p, 1], device),
-            tl_attr: host(self.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
-            tl_keep: host(bool_f32(&self.tl_valid), [nb, t, l, 1], device),
+            map_attr: from_host(self.map_attr.clone(), [nb, m, p, c.map_attr], device),
+            map_keep: from_host(bool_f32(&self.map_valid), [nb, m, p, 1], device),
+            tl_attr: from_host(self.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
+            tl_keep: from_host(bool_f32(&self.tl_valid), [nb, t, l, 1], device),
             local_attn_mask: masks::exact_local_mask(
                 &local_valid,
                 nb,
@@ -353,8 +354,8 @@ impl ModelBInputs {
                 device,
             ),
             local_mask: masks::hptr_mask(&local_valid, nb, n_local, device),
-            valid_f: host(bool_f32(&valid), [nb, 1, 1], device),
-            type_f: host(bool_f32(&self.target_type), [nb, 3], device),
+            valid_f: from_host(bool_f32(&valid), [nb, 1, 1], device),
+            type_f: from_host(bool_f32(&self.target_type), [nb, 3], device),
             ctx_mask: masks::hptr_mask(&ctx_valid, nb, n_ctx, device),
             latent_mask: masks::hptr_mask(&latent_valid, nb, c.latents, device),
             context_valid: ctx_valid,
@@ -557,7 +558,7 @@ impl RedMotionB {
             .reshape([nb, k, n_pred, 5]);
         let pred = if c.subsampling > 1 {
             let device = pred.device();
-            let up = host(
+            let up = from_host(
                 upsample_matrix(n_pred, c.subsampling),
                 [n_pred, c.horizon],
                 &device,

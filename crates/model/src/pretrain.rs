@@ -12,7 +12,7 @@ use crate::config::{ModelAConfig, Projector};
 use crate::error::{ModelError, Result};
 use crate::masks::LocalMask;
 use crate::model_a::{ABatch, LocalLayer, RedMotionA, token_mean_var};
-use crate::nn::{Dropout, Emb};
+use crate::nn::{Dropout, Embedding};
 use crate::weights::{Named, ParamVisitor, join};
 
 /// The padding index of the token embedding: what red-mae writes at masked positions.
@@ -36,14 +36,14 @@ pub struct PretrainLoss {
 /// `reconstruction_seed_embedding`, `reconstruction_decoder.layers.i`).
 #[derive(Module, Debug)]
 pub(crate) struct MaeDecoder {
-    seeds: Emb,
+    seeds: Embedding,
     layers: Vec<LocalLayer>,
 }
 
 impl MaeDecoder {
     pub(crate) fn new(c: &ModelAConfig, device: &burn::tensor::Device) -> Self {
         Self {
-            seeds: Emb::new(c.mae_tokens - c.red_tokens, c.dim, device),
+            seeds: Embedding::new(c.mae_tokens - c.red_tokens, c.dim, device),
             layers: (0..c.mae_layers)
                 .map(|_| LocalLayer::new(c.dim, c.window, c.mae_ffn, device))
                 .collect(),

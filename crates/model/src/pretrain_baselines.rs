@@ -22,7 +22,7 @@ use crate::baseline::{
 };
 use crate::error::{ModelError, Result};
 use crate::model_a::{ABatch, LocalLayer, ProjectorHead};
-use crate::nn::{Dropout, host};
+use crate::nn::{Dropout, from_host};
 use crate::pretrain::PretrainLoss;
 use crate::weights::{Named, ParamVisitor, join};
 
@@ -135,7 +135,7 @@ pub fn info_nce(z_i: Tensor<2>, z_j: Tensor<2>, temperature: f32) -> Tensor<1> {
         pos[r * m + (r + n) % m] = 1.0;
     }
     let eye: Tensor<2, Bool> = Tensor::from_data(TensorData::new(eye, [m, m]), &device);
-    let pos: Tensor<2> = host(pos, [m, m], &device);
+    let pos: Tensor<2> = from_host(pos, [m, m], &device);
     let s = sim.mask_fill(eye, -9e15).div_scalar(temperature);
     let top = s.clone().max_dim(1).detach();
     let lse = (s.clone() - top.clone()).exp().sum_dim(1).log() + top;
@@ -293,7 +293,8 @@ impl BaselineModel {
         let t_a = logits(teacher.forward(idx_a, pos_a, mask, drop).detach());
         let t_b = logits(teacher.forward(idx_b, pos_b, mask, drop).detach());
         let d = c.dim;
-        let centre: Tensor<2> = host(self.heads.teacher_centers.clone(), [1, d], &s_a.device());
+        let centre: Tensor<2> =
+            from_host(self.heads.teacher_centers.clone(), [1, d], &s_a.device());
         let new_centre = Tensor::cat(vec![t_a.clone(), t_b.clone()], 0)
             .mean_dim(0)
             .reshape([d]);

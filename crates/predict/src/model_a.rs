@@ -13,12 +13,12 @@ use model::baseline::BaselineModel;
 use model::{Device, ModelAInputs, RedMotionA};
 use scene::Scenario;
 
-use crate::kinematic::ConstantVelocity;
 use crate::error::{PredictError, Result};
 use crate::forecast::{AgentForecast, Mode, SceneForecast};
-use metrics::resample::upsample;
+use crate::kinematic::ConstantVelocity;
 use crate::targets::Target;
 use crate::{CHALLENGE_MODES, Predictor};
+use metrics::resample::upsample;
 
 /// Variant-A predictor.
 ///

@@ -13,12 +13,12 @@ use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
 use model::{Device, ModelBInputs, RedMotionB};
 use scene::Scenario;
 
-use crate::kinematic::ConstantVelocity;
 use crate::error::{PredictError, Result};
 use crate::forecast::{AgentForecast, Mode, SceneForecast};
-use metrics::resample::upsample;
+use crate::kinematic::ConstantVelocity;
 use crate::targets::Target;
 use crate::{CHALLENGE_MODES, Predictor};
+use metrics::resample::upsample;
 
 /// Variant-B predictor. The reference picks 8 targets per scene (tracks to predict first); a
 /// requested target that is not among them, or that the network marks invalid, is forecast by

@@ -432,7 +432,11 @@ fn the_kinematic_baseline_predicts_six_manoeuvres_scored_by_their_priors() {
             assert_eq!(a.modes.len(), predict::CHALLENGE_MODES);
             let total: f32 = a.modes.iter().map(|m| m.confidence).sum();
             assert!((total - 1.0).abs() < 1e-6);
-            assert!(a.modes.windows(2).all(|w| w[0].confidence >= w[1].confidence));
+            assert!(
+                a.modes
+                    .windows(2)
+                    .all(|w| w[0].confidence >= w[1].confidence)
+            );
             // The most likely manoeuvre is to keep going.
             assert_eq!(a.modes[0].xy, c.modes[0].xy);
             assert!(a.modes.iter().all(|m| m.xy.len() == 80));
@@ -440,8 +444,18 @@ fn the_kinematic_baseline_predicts_six_manoeuvres_scored_by_their_priors() {
     }
     // Six modes score better than one at K = 6.
     let config = MotionMetricsConfig::challenge();
-    let (six, _) = evaluate(&predict::KinematicModes::default(), &scenes, &config, &mut |_| {})
-        .unwrap();
+    let (six, _) = evaluate(
+        &predict::KinematicModes::default(),
+        &scenes,
+        &config,
+        &mut |_| {},
+    )
+    .unwrap();
     let (one, _) = evaluate(&ConstantVelocity::default(), &scenes, &config, &mut |_| {}).unwrap();
-    assert!(six.min_ade() < one.min_ade(), "{} vs {}", six.min_ade(), one.min_ade());
+    assert!(
+        six.min_ade() < one.min_ade(),
+        "{} vs {}",
+        six.min_ade(),
+        one.min_ade()
+    );
 }

@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use train::TrainConfig;
-use train::net::{Net, adamw, train_step};
+use train::net::{TrainedNetwork, adamw, train_step};
 use train::throughput::synthetic_batch;
 
 fn bench_preset(c: &mut Criterion, name: &str, batch: usize) {
@@ -13,7 +13,7 @@ fn bench_preset(c: &mut Criterion, name: &str, batch: usize) {
     let b = synthetic_batch(&config, batch).expect("synthetic batch");
     let device = model::cpu().autodiff();
     device.seed(0);
-    let mut net = Some(Net::new(&config.model, &device).expect("model"));
+    let mut net = Some(TrainedNetwork::new(&config.model, &device).expect("model"));
     let mut optim = adamw(&config.optimizer);
     let mut g = c.benchmark_group("train_step");
     g.sample_size(10);

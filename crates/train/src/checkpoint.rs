@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::SelectMetric;
 use crate::data::StreamPosition;
 use crate::error::{Result, TrainError};
-use crate::net::Net;
+use crate::net::TrainedNetwork;
 use crate::schedule::SchedulerState;
 use crate::validate::ValMetrics;
 
@@ -157,7 +157,7 @@ pub fn recover(run: &Path, name: &str) -> Result<()> {
 pub(crate) fn write_checkpoint(
     run: &Path,
     name: &str,
-    net: &Net,
+    net: &TrainedNetwork,
     optim: &ModuleOptimizer,
     state: &CheckpointState,
 ) -> Result<()> {

@@ -33,7 +33,7 @@ use model::device::DeviceSpec;
 
 use crate::config::Objective;
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, Net, a_forward_loss, baseline_forward_loss, clip_global_norm};
+use crate::net::{Batch, TrainedNetwork, a_forward_loss, baseline_forward_loss, clip_global_norm};
 
 /// Why a pre-training run cannot be data parallel.
 pub const PRETRAIN_ON_SEVERAL_DEVICES: &str = "pre-training on several devices is not supported: \
@@ -163,28 +163,33 @@ impl Replicas {
     }
 }
 
-impl Net {
+impl TrainedNetwork {
     /// This network's parameters on `device` (same parameter ids).
-    fn fork(&self, device: &Device) -> Net {
+    fn fork(&self, device: &Device) -> TrainedNetwork {
         match self {
-            Net::A(m) => Net::A(m.clone().fork(device)),
-            Net::B(m) => Net::B(m.clone().fork(device)),
-            Net::Baseline(m) => Net::Baseline(m.clone().fork(device)),
+            TrainedNetwork::A(m) => TrainedNetwork::A(m.clone().fork(device)),
+            TrainedNetwork::B(m) => TrainedNetwork::B(m.clone().fork(device)),
+            TrainedNetwork::Baseline(m) => TrainedNetwork::Baseline(m.clone().fork(device)),
         }
     }
 
     /// Gradients of `loss` (computed by `self`) keyed for, and moved to the device of, `main`.
-    fn gradients_for(&self, loss: Tensor<1>, main_net: &Net, main: &Device) -> GradientsParams {
+    fn gradients_for(
+        &self,
+        loss: Tensor<1>,
+        main_net: &TrainedNetwork,
+        main: &Device,
+    ) -> GradientsParams {
         let grads = loss.backward();
         let gp = match self {
-            Net::A(m) => GradientsParams::from_grads(grads, m),
-            Net::B(m) => GradientsParams::from_grads(grads, m),
-            Net::Baseline(m) => GradientsParams::from_grads(grads, m),
+            TrainedNetwork::A(m) => GradientsParams::from_grads(grads, m),
+            TrainedNetwork::B(m) => GradientsParams::from_grads(grads, m),
+            TrainedNetwork::Baseline(m) => GradientsParams::from_grads(grads, m),
         };
         match main_net {
-            Net::A(m) => gp.to_device(main, m),
-            Net::B(m) => gp.to_device(main, m),
-            Net::Baseline(m) => gp.to_device(main, m),
+            TrainedNetwork::A(m) => gp.to_device(main, m),
+            TrainedNetwork::B(m) => gp.to_device(main, m),
+            TrainedNetwork::Baseline(m) => gp.to_device(main, m),
         }
     }
 }
@@ -199,7 +204,7 @@ struct ShardLoss {
 
 /// Forward `net` on `batch` (on `device`) in training mode and its loss as sums and counts.
 fn shard_loss(
-    net: &Net,
+    net: &TrainedNetwork,
     batch: &Batch,
     objective: Objective,
     device: &Device,
@@ -208,21 +213,21 @@ fn shard_loss(
         return Err(TrainError::Config(PRETRAIN_ON_SEVERAL_DEVICES.into()));
     }
     match (net, batch) {
-        (Net::A(m), Batch::A(b)) => {
+        (TrainedNetwork::A(m), Batch::A(b)) => {
             let nll = a_forward_loss(m, b, device, true)?.1;
             Ok(ShardLoss {
                 sums: vec![nll.sum()],
                 counts: vec![b.size as f64],
             })
         }
-        (Net::Baseline(m), Batch::A(b)) => {
+        (TrainedNetwork::Baseline(m), Batch::A(b)) => {
             let nll = baseline_forward_loss(m, b, device, true)?.2;
             Ok(ShardLoss {
                 sums: vec![nll.sum()],
                 counts: vec![b.size as f64],
             })
         }
-        (Net::B(m), Batch::B(b)) => {
+        (TrainedNetwork::B(m), Batch::B(b)) => {
             let l = crate::variant_b::b_forward_loss(m, b, device, true)?.1;
             Ok(ShardLoss {
                 sums: vec![l.error_pos, l.error_conf],
@@ -275,19 +280,19 @@ fn each<T: Send, R: Send>(
 /// like [`crate::net::train_step`], which it is for a single replica (every objective); a
 /// non-finite loss is returned without updating.
 pub fn sharded_train_step(
-    net: Net,
+    net: TrainedNetwork,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
     objective: Objective,
     lr: f64,
     clip: Option<f32>,
     replicas: &Replicas,
-) -> Result<(Net, f32, f64)> {
+) -> Result<(TrainedNetwork, f32, f64)> {
     let main = replicas.main();
     if replicas.len() == 1 {
         return crate::net::train_step(net, optim, batch, objective, lr, clip, main);
     }
-    let work: Vec<(Net, Batch, Device)> = shard_ranges(batch.size(), replicas.len())
+    let work: Vec<(TrainedNetwork, Batch, Device)> = shard_ranges(batch.size(), replicas.len())
         .into_iter()
         .zip(&replicas.devices)
         .map(|(r, d)| {
@@ -334,9 +339,9 @@ pub fn sharded_train_step(
         return Ok((net, loss_v, f64::NAN));
     }
     let (grads, norm) = match &net {
-        Net::A(m) => accumulate(m, backwards, clip),
-        Net::B(m) => accumulate(m, backwards, clip),
-        Net::Baseline(m) => accumulate(m, backwards, clip),
+        TrainedNetwork::A(m) => accumulate(m, backwards, clip),
+        TrainedNetwork::B(m) => accumulate(m, backwards, clip),
+        TrainedNetwork::Baseline(m) => accumulate(m, backwards, clip),
     };
     Ok((net.step(optim, lr, grads), loss_v, norm))
 }

@@ -25,6 +25,7 @@ pub mod data;
 pub mod data_parallel;
 pub mod error;
 pub mod load;
+mod loader;
 pub mod net;
 pub mod run;
 pub mod schedule;

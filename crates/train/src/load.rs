@@ -208,18 +208,18 @@ pub const MOTION_HEAD_PREFIX: &str = "motion_head";
 /// reported; a tensor of another shape, or a file that shares no tensor with the network, is
 /// an error.
 pub fn init_from(
-    net: crate::net::Net,
+    net: crate::net::TrainedNetwork,
     config: &ModelConfig,
     from: &Path,
     device: &model::Device,
-) -> Result<(crate::net::Net, InitReport)> {
-    use crate::net::Net;
+) -> Result<(crate::net::TrainedNetwork, InitReport)> {
+    use crate::net::TrainedNetwork;
     let (weights, _) = resolve_weights(from)?;
     let file = model::TensorMap::read_weights(&weights)?;
     let mut map = match &net {
-        Net::A(m) => m.to_tensors(),
-        Net::B(m) => m.to_tensors(),
-        Net::Baseline(m) => m.to_tensors(),
+        TrainedNetwork::A(m) => m.to_tensors(),
+        TrainedNetwork::B(m) => m.to_tensors(),
+        TrainedNetwork::Baseline(m) => m.to_tensors(),
     };
     let mut report = InitReport {
         source: weights.clone(),
@@ -268,13 +268,13 @@ pub fn init_from(
         ));
     }
     let net = match config {
-        ModelConfig::A(c) => Net::A(crate::net::renumber(RedMotionA::from_tensors(
+        ModelConfig::A(c) => TrainedNetwork::A(crate::net::renumber(RedMotionA::from_tensors(
             c, &map, device,
         )?)),
-        ModelConfig::B(c) => Net::B(crate::net::renumber(RedMotionB::from_tensors(
+        ModelConfig::B(c) => TrainedNetwork::B(crate::net::renumber(RedMotionB::from_tensors(
             c, &map, device,
         )?)),
-        ModelConfig::Baseline(c) => Net::Baseline(crate::net::renumber(
+        ModelConfig::Baseline(c) => TrainedNetwork::Baseline(crate::net::renumber(
             BaselineModel::from_tensors(c, &map, device)?,
         )),
     };

@@ -17,7 +17,7 @@ use crate::error::{Result, TrainError};
 #[derive(Debug, Clone)]
 // One value per run (not stored in bulk), so the size difference of the variants costs nothing.
 #[allow(clippy::large_enum_variant)]
-pub enum Net {
+pub enum TrainedNetwork {
     /// Variant A.
     A(RedMotionA),
     /// Variant B.
@@ -47,33 +47,39 @@ impl Batch {
     }
 }
 
-impl Net {
+impl TrainedNetwork {
     /// A freshly initialised network on `device` (seed the device first for determinism).
     pub fn new(config: &ModelConfig, device: &Device) -> Result<Self> {
         match config {
-            ModelConfig::A(c) => Ok(Net::A(renumber(RedMotionA::new(c, device)?))),
-            ModelConfig::B(c) => Ok(Net::B(renumber(RedMotionB::new(c, device)?))),
-            ModelConfig::Baseline(c) => Ok(Net::Baseline(renumber(BaselineModel::new(c, device)?))),
+            ModelConfig::A(c) => Ok(TrainedNetwork::A(renumber(RedMotionA::new(c, device)?))),
+            ModelConfig::B(c) => Ok(TrainedNetwork::B(renumber(RedMotionB::new(c, device)?))),
+            ModelConfig::Baseline(c) => Ok(TrainedNetwork::Baseline(renumber(BaselineModel::new(
+                c, device,
+            )?))),
         }
     }
 
     /// Weights from a safetensors / `.ckpt` file with the reference key names.
     pub fn load(config: &ModelConfig, path: &std::path::Path, device: &Device) -> Result<Self> {
         match config {
-            ModelConfig::A(c) => Ok(Net::A(renumber(RedMotionA::load(c, path, device)?))),
-            ModelConfig::B(c) => Ok(Net::B(renumber(RedMotionB::load(c, path, device)?))),
-            ModelConfig::Baseline(c) => Ok(Net::Baseline(renumber(BaselineModel::load(
+            ModelConfig::A(c) => Ok(TrainedNetwork::A(renumber(RedMotionA::load(
                 c, path, device,
             )?))),
+            ModelConfig::B(c) => Ok(TrainedNetwork::B(renumber(RedMotionB::load(
+                c, path, device,
+            )?))),
+            ModelConfig::Baseline(c) => Ok(TrainedNetwork::Baseline(renumber(
+                BaselineModel::load(c, path, device)?,
+            ))),
         }
     }
 
     /// Save as safetensors with the reference key names.
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         match self {
-            Net::A(m) => m.save(path)?,
-            Net::B(m) => m.save(path)?,
-            Net::Baseline(m) => m.save(path)?,
+            TrainedNetwork::A(m) => m.save(path)?,
+            TrainedNetwork::B(m) => m.save(path)?,
+            TrainedNetwork::Baseline(m) => m.save(path)?,
         }
         Ok(())
     }
@@ -82,8 +88,8 @@ impl Net {
     /// teacher and centre; nothing for the others).
     pub(crate) fn after_step(self, state: Option<Tensor<1>>) -> Self {
         match self {
-            Net::A(m) => Net::A(m.after_step(state)),
-            Net::Baseline(m) => Net::Baseline(m.after_step(state)),
+            TrainedNetwork::A(m) => TrainedNetwork::A(m.after_step(state)),
+            TrainedNetwork::Baseline(m) => TrainedNetwork::Baseline(m.after_step(state)),
             other => other,
         }
     }
@@ -91,18 +97,18 @@ impl Net {
     /// Number of trainable scalars.
     pub fn num_params(&self) -> usize {
         match self {
-            Net::A(m) => m.num_params(),
-            Net::B(m) => m.num_params(),
-            Net::Baseline(m) => m.num_params(),
+            TrainedNetwork::A(m) => m.num_params(),
+            TrainedNetwork::B(m) => m.num_params(),
+            TrainedNetwork::Baseline(m) => m.num_params(),
         }
     }
 
     /// One optimiser step: update with `grads` at learning rate `lr`.
     pub(crate) fn step(self, optim: &mut ModuleOptimizer, lr: f64, grads: GradientsParams) -> Self {
         match self {
-            Net::A(m) => Net::A(optim.step(lr, m, grads)),
-            Net::B(m) => Net::B(optim.step(lr, m, grads)),
-            Net::Baseline(m) => Net::Baseline(optim.step(lr, m, grads)),
+            TrainedNetwork::A(m) => TrainedNetwork::A(optim.step(lr, m, grads)),
+            TrainedNetwork::B(m) => TrainedNetwork::B(optim.step(lr, m, grads)),
+            TrainedNetwork::Baseline(m) => TrainedNetwork::Baseline(optim.step(lr, m, grads)),
         }
     }
 
@@ -111,17 +117,17 @@ impl Net {
     pub(crate) fn gradients(&self, loss: Tensor<1>, clip: Option<f32>) -> (GradientsParams, f64) {
         let grads = loss.backward();
         match self {
-            Net::A(m) => {
+            TrainedNetwork::A(m) => {
                 let mut gp = GradientsParams::from_grads(grads, m);
                 let norm = clip_global_norm(m, &mut gp, clip);
                 (gp, norm)
             }
-            Net::B(m) => {
+            TrainedNetwork::B(m) => {
                 let mut gp = GradientsParams::from_grads(grads, m);
                 let norm = clip_global_norm(m, &mut gp, clip);
                 (gp, norm)
             }
-            Net::Baseline(m) => {
+            TrainedNetwork::Baseline(m) => {
                 let mut gp = GradientsParams::from_grads(grads, m);
                 let norm = clip_global_norm(m, &mut gp, clip);
                 (gp, norm)
@@ -210,34 +216,34 @@ pub(crate) fn clip_global_norm<M: Module>(
 /// the gradient norm before clipping. A non-finite loss is returned without updating
 /// (the caller decides what to do).
 pub fn train_step(
-    net: Net,
+    net: TrainedNetwork,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
     objective: Objective,
     lr: f64,
     clip: Option<f32>,
     device: &Device,
-) -> Result<(Net, f32, f64)> {
+) -> Result<(TrainedNetwork, f32, f64)> {
     let (loss, state) = match (&net, batch, objective) {
-        (Net::A(m), Batch::A(b), Objective::Motion) => {
+        (TrainedNetwork::A(m), Batch::A(b), Objective::Motion) => {
             (a_forward_loss(m, b, device, true)?.1.mean(), None)
         }
-        (Net::A(m), Batch::A(b), Objective::Pretrain) => {
+        (TrainedNetwork::A(m), Batch::A(b), Objective::Pretrain) => {
             let p = a_pretrain_loss(m, b, device, true)?;
             (p.loss, p.state)
         }
-        (Net::B(m), Batch::B(b), Objective::Motion) => (
+        (TrainedNetwork::B(m), Batch::B(b), Objective::Motion) => (
             crate::variant_b::b_forward_loss(m, b, device, true)?.1.loss,
             None,
         ),
-        (Net::Baseline(m), Batch::A(b), Objective::Motion) => {
+        (TrainedNetwork::Baseline(m), Batch::A(b), Objective::Motion) => {
             (baseline_forward_loss(m, b, device, true)?.2.mean(), None)
         }
-        (Net::Baseline(m), Batch::A(b), Objective::Pretrain) => {
+        (TrainedNetwork::Baseline(m), Batch::A(b), Objective::Pretrain) => {
             let p = baseline_pretrain_loss(m, b, device, true)?;
             (p.loss, p.state)
         }
-        (Net::B(_), _, Objective::Pretrain) => {
+        (TrainedNetwork::B(_), _, Objective::Pretrain) => {
             return Err(TrainError::Config(
                 "pre-training exists for model A only".into(),
             ));

@@ -15,13 +15,13 @@ use crate::checkpoint::{
     write_atomic, write_checkpoint,
 };
 use crate::config::{Objective, TrainConfig};
-use crate::data::{DataSource, Loader, StreamPosition, TrainData};
+use crate::data::{DataSource, StreamPosition, TrainData};
 use crate::data_parallel::{PRETRAIN_ON_SEVERAL_DEVICES, Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, Net, adamw};
+use crate::loader::BatchLoader;
+use crate::net::{TrainedNetwork, adamw};
 use crate::schedule::SchedulerState;
 use crate::validate::{ValMetrics, validate};
-use crate::variant_b::BLoader;
 
 /// How [`run`] behaves (what is not part of the reproducible configuration).
 #[derive(Debug, Clone, PartialEq)]
@@ -97,67 +97,6 @@ pub struct TrainSummary {
     pub skipped_samples: usize,
     /// Trainable scalars of the network.
     pub num_params: usize,
-}
-
-/// The training or validation batches of either variant.
-pub(crate) enum AnyLoader {
-    /// Variant A (shards, synthetic scenes or rows).
-    A(Loader),
-    /// Variant B (Scenario shards).
-    B(BLoader),
-}
-
-impl AnyLoader {
-    pub(crate) fn new(
-        source: &DataSource,
-        cfg: &crate::config::DataConfig,
-        seed: u64,
-        training: bool,
-        b: bool,
-    ) -> Result<Self> {
-        if !b {
-            return Ok(AnyLoader::A(Loader::new(
-                source.clone(),
-                cfg,
-                seed,
-                training,
-            )?));
-        }
-        match source {
-            DataSource::Shards(paths) => Ok(AnyLoader::B(BLoader::new(paths.clone(), cfg, seed, training)?)),
-            _ => Err(TrainError::Data(
-                "variant B trains from WOMD Scenario shards (write the synthetic world with `redmotion synth` first)".into(),
-            )),
-        }
-    }
-
-    pub(crate) fn start_epoch(&mut self, epoch: u64, skip: u64) -> Result<()> {
-        match self {
-            AnyLoader::A(l) => l.start_epoch(epoch, skip),
-            AnyLoader::B(l) => l.start_epoch(epoch, skip),
-        }
-    }
-
-    pub(crate) fn next_batch(&mut self) -> Option<Result<Batch>> {
-        match self {
-            AnyLoader::A(l) => l.next_batch().map(|r| r.map(Batch::A)),
-            AnyLoader::B(l) => l.next_batch().map(|r| r.map(Batch::B)),
-        }
-    }
-
-    fn batches_per_epoch(&self) -> Option<u64> {
-        match self {
-            AnyLoader::A(l) => l.batches_per_epoch(),
-            AnyLoader::B(_) => None,
-        }
-    }
-
-    fn skipped(&self) -> usize {
-        match self {
-            AnyLoader::A(l) => l.skipped,
-            AnyLoader::B(_) => 0,
-        }
-    }
 }
 
 /// Read the configuration of an existing run (`RUN/config.toml`).
@@ -250,7 +189,7 @@ struct Trainer<'a> {
     optim: ModuleOptimizer,
     st: CheckpointState,
     log: MetricsLog,
-    val: Option<AnyLoader>,
+    val: Option<BatchLoader>,
     val_step: Option<u64>,
     best_written: bool,
     pb: ProgressBar,
@@ -270,13 +209,13 @@ impl Trainer<'_> {
         }
     }
 
-    fn save_last(&mut self, net: &Net, base_wall: f64, t0: Instant) -> Result<()> {
+    fn save_last(&mut self, net: &TrainedNetwork, base_wall: f64, t0: Instant) -> Result<()> {
         self.st.wall_s = base_wall + t0.elapsed().as_secs_f64();
         write_checkpoint(self.out, LAST, net, &self.optim, &self.st)
     }
 
     /// Validate at the current step, log it and write `best` when the metric improved.
-    fn validate_now(&mut self, net: &Net) -> Result<()> {
+    fn validate_now(&mut self, net: &TrainedNetwork) -> Result<()> {
         let Some(loader) = self.val.as_mut() else {
             return Ok(());
         };
@@ -416,7 +355,7 @@ pub fn run(
                 format!("variant {} checkpoint", st.variant),
             ));
         }
-        let net = Net::load(&config.model, &last_dir.join(MODEL_FILE), &device)?;
+        let net = TrainedNetwork::load(&config.model, &last_dir.join(MODEL_FILE), &device)?;
         let optim = read_optimizer(&last_dir, adamw(&config.optimizer))?;
         st.scheduler.schedule = config.schedule.clone();
         st.scheduler.base_lr = config.optimizer.lr;
@@ -430,7 +369,7 @@ pub fn run(
         }
         std::fs::create_dir_all(out).map_err(|e| TrainError::io(out, e))?;
         device.seed(config.seed);
-        let mut net = Net::new(&config.model, &device)?;
+        let mut net = TrainedNetwork::new(&config.model, &device)?;
         if let Some(from) = &config.init_from {
             let (n, report) = crate::load::init_from(net, &config.model, from, &device)?;
             net = n;
@@ -475,14 +414,14 @@ pub fn run(
     let log = MetricsLog::open(out, opts.resume.then_some(st.step))?;
 
     let b = matches!(config.model, ModelConfig::B(_));
-    let mut loader = AnyLoader::new(&data.train, &config.data, config.seed, true, b)?;
+    let mut loader = BatchLoader::new(&data.train, &config.data, config.seed, true, b)?;
     let val = match &data.val {
         Some(v) => {
             // evaluation follows the reference rule: the scenes' tracks to predict
             let mut dc = config.data.clone();
             dc.targets = crate::config::Targets::TracksToPredict;
             dc.train_fraction = 1.0;
-            Some(AnyLoader::new(v, &dc, config.seed, false, b)?)
+            Some(BatchLoader::new(v, &dc, config.seed, false, b)?)
         }
         None => None,
     };

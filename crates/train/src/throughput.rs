@@ -13,7 +13,7 @@ use crate::config::{Objective, TrainConfig};
 use crate::data::synthetic_rows;
 use crate::data_parallel::{Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, Net, adamw};
+use crate::net::{Batch, TrainedNetwork, adamw};
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -173,8 +173,8 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
     config.data.batch_size = cfg.batch_size;
     let batch = synthetic_batch(&config, cfg.batch_size)?;
     replicas.seed(config.seed);
-    let mut net = Some(Net::new(&config.model, replicas.main())?);
-    let params = net.as_ref().map_or(0, Net::num_params);
+    let mut net = Some(TrainedNetwork::new(&config.model, replicas.main())?);
+    let params = net.as_ref().map_or(0, TrainedNetwork::num_params);
     let mut optim = adamw(&config.optimizer);
     let lr = config.optimizer.lr;
     let clip = config.optimizer.grad_clip_norm;

@@ -12,10 +12,11 @@ use serde::{Deserialize, Serialize};
 use crate::config::{Objective, TrainConfig};
 use crate::data::DataSource;
 use crate::error::{Result, TrainError};
+use crate::loader::BatchLoader;
 use crate::net::{
-    Batch, Net, a_forward_loss, a_pretrain_loss, baseline_forward_loss, baseline_pretrain_loss,
+    Batch, TrainedNetwork, a_forward_loss, a_pretrain_loss, baseline_forward_loss,
+    baseline_pretrain_loss,
 };
-use crate::run::AnyLoader;
 
 /// Validation metrics (means over samples; distances in metres, agent frame). A pre-training
 /// run has only `val_loss` (its pre-training loss); its distances are NaN (`null` in JSON).
@@ -114,18 +115,18 @@ struct Sums {
 /// Evaluate `net` (in validation mode, no autodiff) on the loader's batches (at most
 /// `max_batches`, 0 = all) for `objective`.
 pub(crate) fn validate(
-    net: &Net,
-    loader: &mut AnyLoader,
+    net: &TrainedNetwork,
+    loader: &mut BatchLoader,
     max_batches: usize,
     objective: Objective,
     device: &model::Device,
 ) -> Result<Option<ValMetrics>> {
     let a_model = match net {
-        Net::A(m) => Some(m.valid()),
+        TrainedNetwork::A(m) => Some(m.valid()),
         _ => None,
     };
     let base_model = match net {
-        Net::Baseline(m) => Some(m.valid()),
+        TrainedNetwork::Baseline(m) => Some(m.valid()),
         _ => None,
     };
     loader.start_epoch(0, 0)?;
@@ -175,7 +176,7 @@ pub(crate) fn validate(
                     eval_a_batch(&out, &b, &mut s)?;
                 }
             }
-            (Batch::B(b), Net::B(m)) => {
+            (Batch::B(b), TrainedNetwork::B(m)) => {
                 let (loss, ade, fde, n) = crate::variant_b::eval_b_batch(m, &b, device)?;
                 s.loss += loss;
                 s.ade += ade;
@@ -251,7 +252,7 @@ pub(crate) fn validate(
 /// tracks to predict, all scenes, no shuffling), e.g. a held-out split after training; inputs
 /// are created on `device` (the network's device, without autodiff).
 pub fn evaluate(
-    net: &Net,
+    net: &TrainedNetwork,
     config: &TrainConfig,
     source: &DataSource,
     max_batches: usize,
@@ -261,8 +262,8 @@ pub fn evaluate(
     dc.targets = crate::config::Targets::TracksToPredict;
     dc.train_fraction = 1.0;
     dc.rbt_view = false;
-    let b = matches!(net, Net::B(_));
-    let mut loader = AnyLoader::new(source, &dc, config.seed, false, b)?;
+    let b = matches!(net, TrainedNetwork::B(_));
+    let mut loader = BatchLoader::new(source, &dc, config.seed, false, b)?;
     validate(net, &mut loader, max_batches, Objective::Motion, device)
 }
 
@@ -349,7 +350,10 @@ fn eval_a_batch(out: &MotionOut, b: &ABatch, s: &mut Sums) -> Result<()> {
         // the origin, valid now, heading along +x.
         let cv = CurrentMotion {
             position: [0.0, 0.0],
-            velocity: [b.ego_velocity[2 * i] as f64, b.ego_velocity[2 * i + 1] as f64],
+            velocity: [
+                b.ego_velocity[2 * i] as f64,
+                b.ego_velocity[2 * i + 1] as f64,
+            ],
             heading: 0.0,
             lead_steps: 0,
         }

@@ -144,6 +144,7 @@ fn summary_json(s: &Scored) -> serde_json::Value {
         "top1_min_ade": s.top1.min_ade(),
         "top1_min_fde": s.top1.min_fde(),
         "metrics": s.six.to_json(),
+        "top1_metrics": s.top1.to_json(),
     })
 }
 
@@ -357,7 +358,10 @@ pub fn run(args: Args) -> Result<()> {
         "held-out split ({} scenes), WOMD metrics, mean over the breakdowns:\n",
         heldout.len()
     ));
-    text.push_str(&format!("{:25}{:-^44}  {:-^16}\n", "", " K = 6 ", " K = 1 "));
+    text.push_str(&format!(
+        "{:25}{:-^44}  {:-^16}\n",
+        "", " K = 6 ", " K = 1 "
+    ));
     text.push_str(&format!(
         "{:25}{:>7}  {:>7}  {:>9}  {:>5}  {:>8}  {:>7}  {:>7}\n",
         "", "minADE", "minFDE", "miss rate", "mAP", "soft mAP", "minADE", "minFDE"

@@ -1,0 +1,25 @@
+//! Building blocks shared by both variants, each written once.
+//!
+//! Shapes use `B` = batch rows, `L`/`N` = tokens, `D` = model width (128), `H` = heads,
+//! `W` = number of attention windows. All attention masks are precomputed additive biases
+//! (0 = attend, [`crate::masks::LOCAL_MASK_VALUE`] = blocked in local attention (finite in every
+//! float dtype; the reference fills `-f32::MAX`), `-inf` = blocked the way
+//! PyTorch / HPTR fill), built on the host from plain boolean masks by [`crate::masks`].
+
+mod attention;
+mod cross;
+mod ffn;
+mod hptr;
+mod layers;
+mod local;
+mod post_norm;
+mod tensors;
+
+pub(crate) use attention::*;
+pub(crate) use cross::*;
+pub(crate) use ffn::*;
+pub(crate) use hptr::*;
+pub(crate) use layers::*;
+pub(crate) use local::*;
+pub(crate) use post_norm::*;
+pub(crate) use tensors::*;
