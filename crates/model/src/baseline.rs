@@ -8,303 +8,17 @@
 //! road env encoder 5,405,036 (embedding 44, 6→192 linear 1,344, 6 × 900,608), trajectory
 //! encoder 1,215,448, fusion block 6 × 543,424 = 3,260,544, head 384 + 192·(K + 2·K·P) + K + 2·K·P.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, ModuleMapper, Param};
 use burn::tensor::{Device, Int, Tensor};
-use serde::{Deserialize, Serialize};
 
-use crate::config::ModelAConfig;
+pub use crate::config::{BaselineConfig, BaselinePretrain};
 use crate::error::{ModelError, Result};
+use crate::heads::ProjectorHead;
+use crate::inputs::ATensors;
 use crate::inputs::ModelAInputs;
 use crate::masks::LocalMask;
-use crate::model_a::{ABatch, LocalLayer};
-use crate::nn::{Dropout, Embedding, LayerNorm, Linear, PostNormLayer, from_host};
-use crate::pretrain_baselines::BaselineHeads;
+use crate::nn::{Dropout, Embedding, LayerNorm, Linear, LocalLayer, PostNormLayer, from_host};
 use crate::weights::{Named, ParamVisitor, join};
-
-/// Which comparison pre-training method the baseline carries heads for (spec section 3,
-/// "Paper-table baselines"; reference `mode = "pre-training-…"`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum BaselinePretrain {
-    /// No pre-training heads (fine-tuning / from scratch).
-    #[default]
-    None,
-    /// PreTraM: trajectory-map (TMCL) + map-map (MCL) InfoNCE with two BatchNorm projectors.
-    #[serde(rename = "pretram")]
-    PreTraM,
-    /// Traj-MAE: semantic masking of the env tokens, block-local decoder, MSE on embeddings.
-    TrajMae,
-    /// GraphDINO: EMA teacher encoder, centred sharpened teacher targets, cross-view loss.
-    GraphDino,
-}
-
-impl BaselinePretrain {
-    /// The paper's name of the method.
-    pub fn method_name(self) -> &'static str {
-        match self {
-            BaselinePretrain::None => "none",
-            BaselinePretrain::PreTraM => "PreTraM",
-            BaselinePretrain::TrajMae => "Traj-MAE",
-            BaselinePretrain::GraphDino => "GraphDINO",
-        }
-    }
-}
-
-/// Baseline hyper-parameters (reference `TransformerMotionPredictor` defaults in the presets).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BaselineConfig {
-    /// Local-token width d (192).
-    pub dim: usize,
-    /// Block-local attention window (16).
-    pub window: usize,
-    /// Local transformer layers (6).
-    pub env_layers: usize,
-    /// Local transformer FFN width (2048).
-    pub env_ffn: usize,
-    /// Trajectory encoder width (128; its output linear maps to `dim`).
-    pub traj_dim: usize,
-    /// Trajectory encoder layers (6).
-    pub traj_layers: usize,
-    /// Trajectory encoder heads (8).
-    pub traj_heads: usize,
-    /// Trajectory encoder FFN width (512).
-    pub traj_ffn: usize,
-    /// History steps T (11).
-    pub history: usize,
-    /// Local fusion layers (6).
-    pub fusion_layers: usize,
-    /// Local fusion heads (8).
-    pub fusion_heads: usize,
-    /// Local fusion FFN width (1024).
-    pub fusion_ffn: usize,
-    /// Trajectory proposals K (6).
-    pub proposals: usize,
-    /// Prediction horizon H in 10 Hz steps (80).
-    pub horizon: usize,
-    /// Subsampling r: H/r points at steps r-1, 2r-1, ... (1).
-    pub subsampling: usize,
-    /// Position normalisation (50 m).
-    pub max_dist: f32,
-    /// Residual dropout of the training forwards (0.1); inference never drops.
-    #[serde(default = "default_dropout")]
-    pub dropout: f64,
-    /// Pre-training heads carried by the model.
-    #[serde(default)]
-    pub pretrain: BaselinePretrain,
-    /// PreTraM projector hidden width (1024).
-    #[serde(default = "default_projector_hidden")]
-    pub projector_hidden: usize,
-    /// PreTraM projector output width (512).
-    #[serde(default = "default_z_dim")]
-    pub z_dim: usize,
-    /// PreTraM InfoNCE temperature of both TMCL and MCL (0.07).
-    #[serde(default = "default_pretram_temperature")]
-    pub pretram_temperature: f32,
-    /// Traj-MAE masked fraction of the token positions (0.6).
-    #[serde(default = "default_mae_mask_ratio")]
-    pub mae_mask_ratio: f64,
-    /// Traj-MAE decoder layers (3).
-    #[serde(default = "default_mae_layers")]
-    pub mae_layers: usize,
-    /// Traj-MAE decoder FFN width (reference: 4·dim = 768).
-    #[serde(default = "default_mae_ffn")]
-    pub mae_ffn: usize,
-    /// GraphDINO teacher EMA momentum (0.999).
-    #[serde(default = "default_dino_momentum")]
-    pub dino_momentum: f64,
-    /// GraphDINO centre EMA momentum (0.9).
-    #[serde(default = "default_dino_center_momentum")]
-    pub dino_center_momentum: f64,
-    /// GraphDINO teacher temperature (0.06).
-    #[serde(default = "default_dino_teacher_temp")]
-    pub dino_teacher_temp: f32,
-    /// GraphDINO student temperature (0.9).
-    #[serde(default = "default_dino_student_temp")]
-    pub dino_student_temp: f32,
-}
-
-fn default_dropout() -> f64 {
-    0.1
-}
-fn default_projector_hidden() -> usize {
-    1024
-}
-fn default_z_dim() -> usize {
-    512
-}
-fn default_pretram_temperature() -> f32 {
-    0.07
-}
-fn default_mae_mask_ratio() -> f64 {
-    0.6
-}
-fn default_mae_layers() -> usize {
-    3
-}
-fn default_mae_ffn() -> usize {
-    768
-}
-fn default_dino_momentum() -> f64 {
-    0.999
-}
-fn default_dino_center_momentum() -> f64 {
-    0.9
-}
-fn default_dino_teacher_temp() -> f32 {
-    0.06
-}
-fn default_dino_student_temp() -> f32 {
-    0.9
-}
-
-impl BaselineConfig {
-    /// The future steps the head predicts (every `subsampling`-th).
-    pub fn predicted_steps(&self) -> Vec<usize> {
-        crate::config::every_rth_step(self.subsampling, self.horizon)
-    }
-
-    /// The paper's baseline (d 192, K 6, H 80, no subsampling, window 16), no pre-training heads.
-    pub fn paper_baseline() -> Self {
-        Self {
-            dim: 192,
-            window: 16,
-            env_layers: 6,
-            env_ffn: 2048,
-            traj_dim: 128,
-            traj_layers: 6,
-            traj_heads: 8,
-            traj_ffn: 512,
-            history: 11,
-            fusion_layers: 6,
-            fusion_heads: 8,
-            fusion_ffn: 1024,
-            proposals: 6,
-            horizon: 80,
-            subsampling: 1,
-            max_dist: 50.0,
-            dropout: default_dropout(),
-            pretrain: BaselinePretrain::None,
-            projector_hidden: default_projector_hidden(),
-            z_dim: default_z_dim(),
-            pretram_temperature: default_pretram_temperature(),
-            mae_mask_ratio: default_mae_mask_ratio(),
-            mae_layers: default_mae_layers(),
-            mae_ffn: default_mae_ffn(),
-            dino_momentum: default_dino_momentum(),
-            dino_center_momentum: default_dino_center_momentum(),
-            dino_teacher_temp: default_dino_teacher_temp(),
-            dino_student_temp: default_dino_student_temp(),
-        }
-    }
-
-    /// A tiny configuration for tests and demos (same structure, small widths).
-    pub fn small_baseline() -> Self {
-        Self {
-            dim: 24,
-            window: 4,
-            env_layers: 1,
-            env_ffn: 48,
-            traj_dim: 16,
-            traj_layers: 1,
-            traj_heads: 2,
-            traj_ffn: 32,
-            fusion_layers: 1,
-            fusion_heads: 2,
-            fusion_ffn: 32,
-            proposals: 3,
-            horizon: 10,
-            projector_hidden: 32,
-            z_dim: 16,
-            mae_layers: 1,
-            mae_ffn: 96,
-            ..Self::paper_baseline()
-        }
-    }
-
-    /// This configuration carrying the heads of `method`.
-    pub fn with_pretrain(mut self, method: BaselinePretrain) -> Self {
-        self.pretrain = method;
-        self
-    }
-
-    /// Predicted points per proposal P = H / r.
-    pub fn n_points(&self) -> usize {
-        self.horizon / self.subsampling.max(1)
-    }
-
-    /// Check internal consistency.
-    pub fn validate(&self) -> Result<()> {
-        let bad = |m: &str| Err(ModelError::Config(format!("baseline: {m}")));
-        let sizes = [
-            self.dim,
-            self.window,
-            self.env_ffn,
-            self.traj_dim,
-            self.traj_ffn,
-            self.history,
-            self.fusion_ffn,
-            self.proposals,
-            self.horizon,
-        ];
-        if sizes.contains(&0) {
-            return bad("widths, window, history, proposals and horizon must be > 0");
-        }
-        if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
-            return bad("subsampling must divide the horizon");
-        }
-        if self.traj_heads == 0 || !self.traj_dim.is_multiple_of(self.traj_heads) {
-            return bad("traj_heads must divide traj_dim");
-        }
-        if self.fusion_heads == 0 || !self.dim.is_multiple_of(self.fusion_heads) {
-            return bad("fusion_heads must divide dim");
-        }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return bad("dropout must be in [0, 1)");
-        }
-        match self.pretrain {
-            BaselinePretrain::None => {}
-            BaselinePretrain::PreTraM => {
-                if self.projector_hidden == 0 || self.z_dim == 0 {
-                    return bad("projector_hidden and z_dim must be > 0");
-                }
-                if self.pretram_temperature <= 0.0 || !self.pretram_temperature.is_finite() {
-                    return bad("pretram_temperature must be > 0");
-                }
-            }
-            BaselinePretrain::TrajMae => {
-                if !(0.0..1.0).contains(&self.mae_mask_ratio) {
-                    return bad("mae_mask_ratio must be in [0, 1)");
-                }
-                if self.mae_layers == 0 || self.mae_ffn == 0 {
-                    return bad("mae_layers and mae_ffn must be > 0");
-                }
-            }
-            BaselinePretrain::GraphDino => {
-                let unit = |m: f64| m > 0.0 && m < 1.0;
-                if !unit(self.dino_momentum) || !unit(self.dino_center_momentum) {
-                    return bad("dino momenta must be in (0, 1)");
-                }
-                if self.dino_teacher_temp <= 0.0 || self.dino_student_temp <= 0.0 {
-                    return bad("dino temperatures must be > 0");
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The model-A configuration whose [`ModelAInputs::to_batch`] builds this model's batch
-    /// (same window, history and position scale; the RED bias it also builds is unused here).
-    fn batch_config(&self) -> ModelAConfig {
-        ModelAConfig {
-            window: self.window,
-            history: self.history,
-            max_dist: self.max_dist,
-            legacy_inverted_red_mask: false,
-            ..ModelAConfig::paper_a()
-        }
-    }
-}
 
 /// A stack of post-norm block-local layers (reference `LocalTransformerEncoder`, keys
 /// `layers.i`): per layer x = LN(x + Drop(LocalAttn(x))), x = LN(x + Drop(FFN(x))).
@@ -486,7 +200,7 @@ impl BaselineModel {
     }
 
     /// Device tensors from the model-A input arrays (the baseline reads the same inputs).
-    pub fn to_batch(&self, inputs: &ModelAInputs, device: &Device) -> Result<ABatch> {
+    pub fn to_batch(&self, inputs: &ModelAInputs, device: &Device) -> Result<ATensors> {
         inputs.to_batch(&self.config.batch_config(), device)
     }
 
@@ -494,7 +208,7 @@ impl BaselineModel {
     /// -> [B, N, D]; error when view B is asked for but the batch has none.
     pub(crate) fn env_tokens(
         &self,
-        batch: &ABatch,
+        batch: &ATensors,
         view_b: bool,
         drop: Dropout,
     ) -> Result<Tensor<3>> {
@@ -505,7 +219,7 @@ impl BaselineModel {
     }
 
     /// Trajectory encoder. -> [B, T, D]
-    pub(crate) fn traj_tokens(&self, batch: &ABatch, drop: Dropout) -> Tensor<3> {
+    pub(crate) fn traj_tokens(&self, batch: &ATensors, drop: Dropout) -> Tensor<3> {
         let e = self.traj_embedding.forward(batch.ego_idx.clone());
         let x = Tensor::cat(vec![e, batch.ego_pos.clone(), batch.ego_time.clone()], 2);
         let mut x = self.traj_to_dim.forward(x);
@@ -518,7 +232,7 @@ impl BaselineModel {
     /// Inference forward (no dropout). Outside autodiff the rows run as parallel chunks (every
     /// sample is independent; same result as one pass).
     /// batch: B rows of N env tokens, T history steps -> conf [B, K], traj [B, K, P, 2]
-    pub fn forward(&self, batch: &ABatch) -> BaselineOutput {
+    pub fn forward(&self, batch: &ATensors) -> BaselineOutput {
         let b = batch.batch;
         let drop = Dropout::default();
         if b <= 1 || !crate::parallel::splittable(&batch.env_pos) {
@@ -536,11 +250,11 @@ impl BaselineModel {
     /// ([`BaselineConfig::dropout`]) after every attention and feed-forward sublayer; random
     /// masks come from burn's seeded generator. One pass, on any device.
     /// -> conf [B, K], traj [B, K, P, 2]
-    pub fn forward_train(&self, batch: &ABatch) -> BaselineOutput {
+    pub fn forward_train(&self, batch: &ATensors) -> BaselineOutput {
         self.forward_rows(batch, Dropout::new(self.config.dropout))
     }
 
-    fn forward_rows(&self, batch: &ABatch, drop: Dropout) -> BaselineOutput {
+    fn forward_rows(&self, batch: &ATensors, drop: Dropout) -> BaselineOutput {
         let c = &self.config;
         let local = self.road_env_encoder.forward(
             batch.env_idx.clone(),
@@ -565,7 +279,7 @@ impl BaselineModel {
 }
 
 /// Token types and positions of view A or B. -> ([B, N], [B, N, 2])
-pub(crate) fn view(batch: &ABatch, view_b: bool) -> Result<(Tensor<2, Int>, Tensor<3>)> {
+pub(crate) fn view(batch: &ATensors, view_b: bool) -> Result<(Tensor<2, Int>, Tensor<3>)> {
     if !view_b {
         return Ok((batch.env_idx.clone(), batch.env_pos.clone()));
     }
@@ -577,5 +291,84 @@ pub(crate) fn view(batch: &ABatch, view_b: bool) -> Result<(Tensor<2, Int>, Tens
                       pre-training method"
                 .into(),
         }),
+    }
+}
+
+/// The pre-training heads of one method (empty for [`BaselinePretrain::None`]).
+#[derive(Module, Debug)]
+pub(crate) struct BaselineHeads {
+    /// PreTraM `env_projector`.
+    pub(crate) env_projector: Option<ProjectorHead>,
+    /// PreTraM `traj_projector`.
+    pub(crate) traj_projector: Option<ProjectorHead>,
+    /// Traj-MAE `traj_mae_decoder.layers` (empty unless Traj-MAE).
+    pub(crate) traj_mae_decoder: Vec<LocalLayer>,
+    /// GraphDINO `graph_dino_env_teacher`: never receives gradients (outputs detached).
+    pub(crate) teacher: Option<EnvEncoder>,
+    /// GraphDINO `teacher_centers` [1, D] (empty unless GraphDINO).
+    #[module(skip)]
+    pub(crate) teacher_centers: Vec<f32>,
+    /// GraphDINO `previous_centers` [1, D]: the teacher-logit mean of the last loss.
+    #[module(skip)]
+    pub(crate) previous_centers: Vec<f32>,
+}
+
+/// Gives every float parameter a fresh id and no gradient tracking (a detached deep copy).
+struct FreshCopy;
+
+impl ModuleMapper for FreshCopy {
+    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        Param::from_tensor(p.val().detach()).set_require_grad(false)
+    }
+}
+
+impl BaselineHeads {
+    pub(crate) fn new(c: &BaselineConfig, encoder: &EnvEncoder, device: &Device) -> Self {
+        let proj = || ProjectorHead::new(c.dim, c.projector_hidden, c.z_dim, device);
+        let (pretram, mae, dino) = (
+            c.pretrain == BaselinePretrain::PreTraM,
+            c.pretrain == BaselinePretrain::TrajMae,
+            c.pretrain == BaselinePretrain::GraphDino,
+        );
+        let centres = if dino { vec![0.0; c.dim] } else { Vec::new() };
+        Self {
+            env_projector: pretram.then(proj),
+            traj_projector: pretram.then(proj),
+            traj_mae_decoder: if mae {
+                (0..c.mae_layers)
+                    .map(|_| LocalLayer::new(c.dim, c.window, c.mae_ffn, device))
+                    .collect()
+            } else {
+                Vec::new()
+            },
+            // separate parameter ids, so that an optimiser never mixes teacher and student
+            teacher: dino.then(|| encoder.clone().map(&mut FreshCopy)),
+            teacher_centers: centres.clone(),
+            previous_centers: centres,
+        }
+    }
+}
+
+impl Named for BaselineHeads {
+    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
+        if let Some(p) = &mut self.env_projector {
+            p.visit_named(&join(prefix, "env_projector"), v);
+        }
+        if let Some(p) = &mut self.traj_projector {
+            p.visit_named(&join(prefix, "traj_projector"), v);
+        }
+        visit_layers(
+            &mut self.traj_mae_decoder,
+            &join(prefix, "traj_mae_decoder"),
+            v,
+        );
+        if let Some(t) = &mut self.teacher {
+            t.visit_named(&join(prefix, "graph_dino_env_teacher"), v);
+            let d = self.teacher_centers.len();
+            let tc = join(prefix, "teacher_centers");
+            v.buffer(&tc, &[1, d], &mut self.teacher_centers);
+            let pc = join(prefix, "previous_centers");
+            v.buffer(&pc, &[1, d], &mut self.previous_centers);
+        }
     }
 }

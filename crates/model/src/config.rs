@@ -503,7 +503,7 @@ pub enum ModelConfig {
     /// Model B.
     B(ModelBConfig),
     /// The RedMotion baseline (no RED decoder; the paper's comparison model of Table 1).
-    Baseline(crate::baseline::BaselineConfig),
+    Baseline(BaselineConfig),
 }
 
 impl ModelConfig {
@@ -515,12 +515,8 @@ impl ModelConfig {
             "small-a" => Ok(Self::A(ModelAConfig::small_a())),
             "tra-dec-b" => Ok(Self::B(ModelBConfig::tra_dec_b())),
             "small-b" => Ok(Self::B(ModelBConfig::small_b())),
-            "paper-baseline" => Ok(Self::Baseline(
-                crate::baseline::BaselineConfig::paper_baseline(),
-            )),
-            "small-baseline" => Ok(Self::Baseline(
-                crate::baseline::BaselineConfig::small_baseline(),
-            )),
+            "paper-baseline" => Ok(Self::Baseline(BaselineConfig::paper_baseline())),
+            "small-baseline" => Ok(Self::Baseline(BaselineConfig::small_baseline())),
             other => Err(ModelError::Config(format!(
                 "unknown preset `{other}` (paper-a, tra-dec-b, small-a, small-b, paper-baseline, small-baseline)"
             ))),
@@ -568,5 +564,281 @@ mod tests {
             e.contains("LocalMHA head width") && e.contains("512"),
             "{e}"
         );
+    }
+}
+
+/// Which comparison pre-training method the baseline carries heads for (spec section 3,
+/// "Paper-table baselines"; reference `mode = "pre-training-…"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BaselinePretrain {
+    /// No pre-training heads (fine-tuning / from scratch).
+    #[default]
+    None,
+    /// PreTraM: trajectory-map (TMCL) + map-map (MCL) InfoNCE with two BatchNorm projectors.
+    #[serde(rename = "pretram")]
+    PreTraM,
+    /// Traj-MAE: semantic masking of the env tokens, block-local decoder, MSE on embeddings.
+    TrajMae,
+    /// GraphDINO: EMA teacher encoder, centred sharpened teacher targets, cross-view loss.
+    GraphDino,
+}
+
+impl BaselinePretrain {
+    /// The paper's name of the method.
+    pub fn method_name(self) -> &'static str {
+        match self {
+            BaselinePretrain::None => "none",
+            BaselinePretrain::PreTraM => "PreTraM",
+            BaselinePretrain::TrajMae => "Traj-MAE",
+            BaselinePretrain::GraphDino => "GraphDINO",
+        }
+    }
+}
+
+/// Baseline hyper-parameters (reference `TransformerMotionPredictor` defaults in the presets).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaselineConfig {
+    /// Local-token width d (192).
+    pub dim: usize,
+    /// Block-local attention window (16).
+    pub window: usize,
+    /// Local transformer layers (6).
+    pub env_layers: usize,
+    /// Local transformer FFN width (2048).
+    pub env_ffn: usize,
+    /// Trajectory encoder width (128; its output linear maps to `dim`).
+    pub traj_dim: usize,
+    /// Trajectory encoder layers (6).
+    pub traj_layers: usize,
+    /// Trajectory encoder heads (8).
+    pub traj_heads: usize,
+    /// Trajectory encoder FFN width (512).
+    pub traj_ffn: usize,
+    /// History steps T (11).
+    pub history: usize,
+    /// Local fusion layers (6).
+    pub fusion_layers: usize,
+    /// Local fusion heads (8).
+    pub fusion_heads: usize,
+    /// Local fusion FFN width (1024).
+    pub fusion_ffn: usize,
+    /// Trajectory proposals K (6).
+    pub proposals: usize,
+    /// Prediction horizon H in 10 Hz steps (80).
+    pub horizon: usize,
+    /// Subsampling r: H/r points at steps r-1, 2r-1, ... (1).
+    pub subsampling: usize,
+    /// Position normalisation (50 m).
+    pub max_dist: f32,
+    /// Residual dropout of the training forwards (0.1); inference never drops.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// Pre-training heads carried by the model.
+    #[serde(default)]
+    pub pretrain: BaselinePretrain,
+    /// PreTraM projector hidden width (1024).
+    #[serde(default = "default_projector_hidden")]
+    pub projector_hidden: usize,
+    /// PreTraM projector output width (512).
+    #[serde(default = "default_z_dim")]
+    pub z_dim: usize,
+    /// PreTraM InfoNCE temperature of both TMCL and MCL (0.07).
+    #[serde(default = "default_pretram_temperature")]
+    pub pretram_temperature: f32,
+    /// Traj-MAE masked fraction of the token positions (0.6).
+    #[serde(default = "default_mae_mask_ratio")]
+    pub mae_mask_ratio: f64,
+    /// Traj-MAE decoder layers (3).
+    #[serde(default = "default_mae_layers")]
+    pub mae_layers: usize,
+    /// Traj-MAE decoder FFN width (reference: 4·dim = 768).
+    #[serde(default = "default_baseline_mae_ffn")]
+    pub mae_ffn: usize,
+    /// GraphDINO teacher EMA momentum (0.999).
+    #[serde(default = "default_dino_momentum")]
+    pub dino_momentum: f64,
+    /// GraphDINO centre EMA momentum (0.9).
+    #[serde(default = "default_dino_center_momentum")]
+    pub dino_center_momentum: f64,
+    /// GraphDINO teacher temperature (0.06).
+    #[serde(default = "default_dino_teacher_temp")]
+    pub dino_teacher_temp: f32,
+    /// GraphDINO student temperature (0.9).
+    #[serde(default = "default_dino_student_temp")]
+    pub dino_student_temp: f32,
+}
+
+fn default_projector_hidden() -> usize {
+    1024
+}
+fn default_z_dim() -> usize {
+    512
+}
+fn default_pretram_temperature() -> f32 {
+    0.07
+}
+fn default_baseline_mae_ffn() -> usize {
+    768
+}
+fn default_dino_momentum() -> f64 {
+    0.999
+}
+fn default_dino_center_momentum() -> f64 {
+    0.9
+}
+fn default_dino_teacher_temp() -> f32 {
+    0.06
+}
+fn default_dino_student_temp() -> f32 {
+    0.9
+}
+
+impl BaselineConfig {
+    /// The future steps the head predicts (every `subsampling`-th).
+    pub fn predicted_steps(&self) -> Vec<usize> {
+        crate::config::every_rth_step(self.subsampling, self.horizon)
+    }
+
+    /// The paper's baseline (d 192, K 6, H 80, no subsampling, window 16), no pre-training heads.
+    pub fn paper_baseline() -> Self {
+        Self {
+            dim: 192,
+            window: 16,
+            env_layers: 6,
+            env_ffn: 2048,
+            traj_dim: 128,
+            traj_layers: 6,
+            traj_heads: 8,
+            traj_ffn: 512,
+            history: 11,
+            fusion_layers: 6,
+            fusion_heads: 8,
+            fusion_ffn: 1024,
+            proposals: 6,
+            horizon: 80,
+            subsampling: 1,
+            max_dist: 50.0,
+            dropout: default_dropout(),
+            pretrain: BaselinePretrain::None,
+            projector_hidden: default_projector_hidden(),
+            z_dim: default_z_dim(),
+            pretram_temperature: default_pretram_temperature(),
+            mae_mask_ratio: default_mae_mask_ratio(),
+            mae_layers: default_mae_layers(),
+            mae_ffn: default_baseline_mae_ffn(),
+            dino_momentum: default_dino_momentum(),
+            dino_center_momentum: default_dino_center_momentum(),
+            dino_teacher_temp: default_dino_teacher_temp(),
+            dino_student_temp: default_dino_student_temp(),
+        }
+    }
+
+    /// A tiny configuration for tests and demos (same structure, small widths).
+    pub fn small_baseline() -> Self {
+        Self {
+            dim: 24,
+            window: 4,
+            env_layers: 1,
+            env_ffn: 48,
+            traj_dim: 16,
+            traj_layers: 1,
+            traj_heads: 2,
+            traj_ffn: 32,
+            fusion_layers: 1,
+            fusion_heads: 2,
+            fusion_ffn: 32,
+            proposals: 3,
+            horizon: 10,
+            projector_hidden: 32,
+            z_dim: 16,
+            mae_layers: 1,
+            mae_ffn: 96,
+            ..Self::paper_baseline()
+        }
+    }
+
+    /// This configuration carrying the heads of `method`.
+    pub fn with_pretrain(mut self, method: BaselinePretrain) -> Self {
+        self.pretrain = method;
+        self
+    }
+
+    /// Predicted points per proposal P = H / r.
+    pub fn n_points(&self) -> usize {
+        self.horizon / self.subsampling.max(1)
+    }
+
+    /// Check internal consistency.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(ModelError::Config(format!("baseline: {m}")));
+        let sizes = [
+            self.dim,
+            self.window,
+            self.env_ffn,
+            self.traj_dim,
+            self.traj_ffn,
+            self.history,
+            self.fusion_ffn,
+            self.proposals,
+            self.horizon,
+        ];
+        if sizes.contains(&0) {
+            return bad("widths, window, history, proposals and horizon must be > 0");
+        }
+        if self.subsampling == 0 || !self.horizon.is_multiple_of(self.subsampling) {
+            return bad("subsampling must divide the horizon");
+        }
+        if self.traj_heads == 0 || !self.traj_dim.is_multiple_of(self.traj_heads) {
+            return bad("traj_heads must divide traj_dim");
+        }
+        if self.fusion_heads == 0 || !self.dim.is_multiple_of(self.fusion_heads) {
+            return bad("fusion_heads must divide dim");
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad("dropout must be in [0, 1)");
+        }
+        match self.pretrain {
+            BaselinePretrain::None => {}
+            BaselinePretrain::PreTraM => {
+                if self.projector_hidden == 0 || self.z_dim == 0 {
+                    return bad("projector_hidden and z_dim must be > 0");
+                }
+                if self.pretram_temperature <= 0.0 || !self.pretram_temperature.is_finite() {
+                    return bad("pretram_temperature must be > 0");
+                }
+            }
+            BaselinePretrain::TrajMae => {
+                if !(0.0..1.0).contains(&self.mae_mask_ratio) {
+                    return bad("mae_mask_ratio must be in [0, 1)");
+                }
+                if self.mae_layers == 0 || self.mae_ffn == 0 {
+                    return bad("mae_layers and mae_ffn must be > 0");
+                }
+            }
+            BaselinePretrain::GraphDino => {
+                let unit = |m: f64| m > 0.0 && m < 1.0;
+                if !unit(self.dino_momentum) || !unit(self.dino_center_momentum) {
+                    return bad("dino momenta must be in (0, 1)");
+                }
+                if self.dino_teacher_temp <= 0.0 || self.dino_student_temp <= 0.0 {
+                    return bad("dino temperatures must be > 0");
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The model-A configuration whose [`ModelAInputs::to_batch`] builds this model's batch
+    /// (same window, history and position scale; the RED bias it also builds is unused here).
+    pub(crate) fn batch_config(&self) -> ModelAConfig {
+        ModelAConfig {
+            window: self.window,
+            history: self.history,
+            max_dist: self.max_dist,
+            legacy_inverted_red_mask: false,
+            ..ModelAConfig::paper_a()
+        }
     }
 }

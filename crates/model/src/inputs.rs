@@ -2,8 +2,12 @@
 //! depending on burn. The single conversion into device tensors lives next to each model
 //! ([`ModelAInputs::to_batch`](crate::model_a), [`ModelBInputs::to_batch`](crate::model_b)).
 
+use burn::tensor::{Device, Int, Tensor};
+
 use crate::config::{ModelAConfig, ModelBConfig};
 use crate::error::{ModelError, Result};
+use crate::masks::{self, LocalMask};
+use crate::nn::{from_host, int_from_host};
 use crate::store::{HostTensor, TensorMap};
 
 /// Model A batch, row-major plain arrays (B = `batch`, N = `n_tokens`, T = history steps).
@@ -159,6 +163,119 @@ impl ModelAInputs {
             return Err(bad("env_pos_src_tokens", "positions must be finite"));
         }
         Ok(())
+    }
+}
+
+/// Model A inputs as device tensors (built once by [`ModelAInputs::to_batch`]).
+#[derive(Debug, Clone)]
+pub struct ATensors {
+    /// [B, N] token types.
+    pub env_idx: Tensor<2, Int>,
+    /// [B, N, 2] token positions / max_dist.
+    pub env_pos: Tensor<3>,
+    /// [B, N] view-B token types (pre-training only).
+    pub env_idx_b: Option<Tensor<2, Int>>,
+    /// [B, N, 2] view-B positions / max_dist.
+    pub env_pos_b: Option<Tensor<3>>,
+    /// [B, W, 1, 3w] block-local attention mask.
+    pub local_mask: LocalMask<4>,
+    /// [B, 1, 1, N] RED cross-attention key bias.
+    pub red_bias: Tensor<4>,
+    /// [B, N] 1 for real tokens, 0 for padding.
+    pub env_valid: Tensor<2>,
+    /// [B, T] ego token types.
+    pub ego_idx: Tensor<2, Int>,
+    /// [B, T, 2] ego positions / max_dist.
+    pub ego_pos: Tensor<3>,
+    /// [B, T, 1] temporal feature t/(T-1).
+    pub ego_time: Tensor<3>,
+    /// Batch rows.
+    pub batch: usize,
+}
+
+impl ATensors {
+    /// Rows `start..end` of the batch (all tensors narrowed along dim 0, no copy).
+    pub fn rows(&self, start: usize, end: usize) -> ATensors {
+        let len = end - start;
+        ATensors {
+            env_idx: self.env_idx.clone().narrow(0, start, len),
+            env_pos: self.env_pos.clone().narrow(0, start, len),
+            env_idx_b: self
+                .env_idx_b
+                .as_ref()
+                .map(|t| t.clone().narrow(0, start, len)),
+            env_pos_b: self
+                .env_pos_b
+                .as_ref()
+                .map(|t| t.clone().narrow(0, start, len)),
+            local_mask: self.local_mask.rows(start, len),
+            red_bias: self.red_bias.clone().narrow(0, start, len),
+            env_valid: self.env_valid.clone().narrow(0, start, len),
+            ego_idx: self.ego_idx.clone().narrow(0, start, len),
+            ego_pos: self.ego_pos.clone().narrow(0, start, len),
+            ego_time: self.ego_time.clone().narrow(0, start, len),
+            batch: len,
+        }
+    }
+}
+
+impl ModelAInputs {
+    /// The one conversion of plain arrays into device tensors.
+    pub fn to_batch(&self, config: &ModelAConfig, device: &Device) -> Result<ATensors> {
+        self.validate(config)?;
+        let (b, n, t) = (self.batch, self.n_tokens, config.history);
+        let inv = 1.0 / config.max_dist;
+        let idx = |v: &[i32]| v.iter().map(|&x| x as i64).collect::<Vec<_>>();
+        let pos = |v: &[f32]| v.iter().map(|&x| x * inv).collect::<Vec<_>>();
+        let blocked: Vec<bool> = if config.legacy_inverted_red_mask {
+            self.env_mask.clone()
+        } else {
+            // RED tokens attend to real tokens; a sample without any real token attends to all
+            // positions instead of producing NaN.
+            let mut blk: Vec<bool> = self.env_mask.iter().map(|&m| !m).collect();
+            for r in 0..b {
+                if blk[r * n..(r + 1) * n].iter().all(|&x| x) {
+                    blk[r * n..(r + 1) * n].iter_mut().for_each(|x| *x = false);
+                }
+            }
+            blk
+        };
+        let mut time = Vec::with_capacity(b * t);
+        for _ in 0..b {
+            for s in 0..t {
+                time.push(if t > 1 {
+                    s as f32 / (t - 1) as f32
+                } else {
+                    0.0
+                });
+            }
+        }
+        Ok(ATensors {
+            env_idx: int_from_host(idx(&self.env_idx), [b, n], device),
+            env_pos: from_host(pos(&self.env_pos), [b, n, 2], device),
+            env_idx_b: self
+                .env_idx_b
+                .as_ref()
+                .map(|v| int_from_host(idx(v), [b, n], device)),
+            env_pos_b: self
+                .env_pos_b
+                .as_ref()
+                .map(|v| from_host(pos(v), [b, n, 2], device)),
+            local_mask: masks::block_local_mask(&self.env_mask, b, n, config.window, device),
+            red_bias: masks::key_bias(&blocked, b, n, f32::NEG_INFINITY, device),
+            env_valid: from_host(
+                self.env_mask
+                    .iter()
+                    .map(|&m| if m { 1.0 } else { 0.0 })
+                    .collect(),
+                [b, n],
+                device,
+            ),
+            ego_idx: int_from_host(idx(&self.ego_idx), [b, t], device),
+            ego_pos: from_host(pos(&self.ego_pos), [b, t, 2], device),
+            ego_time: from_host(time, [b, t, 1], device),
+            batch: b,
+        })
     }
 }
 

@@ -11,6 +11,7 @@ pub mod bench;
 pub mod config;
 pub mod device;
 pub mod error;
+pub mod heads;
 mod host_attention;
 mod host_math;
 pub mod infer;

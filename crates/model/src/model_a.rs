@@ -1,55 +1,18 @@
 //! Variant A: `RedMotionCrossFusion` (KIT-MRT/red-motion, mlp-dec head, RBT pre-training heads).
 
-use burn::module::{Module, Param};
-use burn::tensor::activation::relu;
+use burn::module::Module;
 use burn::tensor::{Device, Int, Tensor};
 
 use crate::config::{ModelAConfig, Projector};
 use crate::error::{ModelError, Result};
-use crate::inputs::ModelAInputs;
-use crate::masks::{self, LocalMask};
+use crate::heads::{PretrainHeads, ProjectorHead, token_mean_var};
+use crate::inputs::ATensors;
+use crate::masks::LocalMask;
 use crate::nn::{
-    BlockLocalAttn, CrossTransformer, Dropout, Embedding, LayerNorm, Linear, PostNormAttn,
-    PostNormFfn, PostNormLayer, constant, from_host, int_from_host,
+    CrossTransformer, Dropout, Embedding, LayerNorm, Linear, LocalLayer, PostNormAttn, PostNormFfn,
+    PostNormLayer,
 };
-use crate::weights::{Layout, Named, ParamVisitor, join};
-
-/// One post-norm block-local transformer layer (`road_env_encoder.encoder.layers.i`).
-#[derive(Module, Debug)]
-pub(crate) struct LocalLayer {
-    attention: BlockLocalAttn,
-    attention_norm: LayerNorm,
-    feed_forward: PostNormFfn,
-}
-
-impl LocalLayer {
-    /// One layer of width `d`, window `window`, FFN width `ffn`.
-    pub(crate) fn new(d: usize, window: usize, ffn: usize, device: &Device) -> Self {
-        Self {
-            attention: BlockLocalAttn::new(d, window, device),
-            attention_norm: LayerNorm::new(d, 1e-5, device),
-            feed_forward: PostNormFfn::new(d, ffn, device),
-        }
-    }
-
-    /// x: [B, N, D], mask: [B, W, 1, 3w] -> [B, N, D]; `drop` on both sublayer outputs.
-    pub(crate) fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>, drop: Dropout) -> Tensor<3> {
-        let a = self.attention.forward(x.clone(), mask);
-        let x = self.attention_norm.forward(x + drop.apply(a));
-        self.feed_forward.forward(x, drop)
-    }
-}
-
-impl Named for LocalLayer {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        self.attention
-            .visit_named(&join(prefix, "attention.sublayer"), v);
-        self.attention_norm
-            .visit_named(&join(prefix, "attention.norm"), v);
-        self.feed_forward
-            .visit_named(&join(prefix, "feed_forward"), v);
-    }
-}
+use crate::weights::{Named, ParamVisitor, join};
 
 /// One parallel-decoder layer (`global_env_decoder.layers.i`).
 #[derive(Module, Debug)]
@@ -65,122 +28,6 @@ impl Named for RedDecoderLayer {
         self.cross_attn.visit_named(&join(prefix, "cross_attn"), v);
         self.feed_forward
             .visit_named(&join(prefix, "feed_forward"), v);
-    }
-}
-
-/// Barlow-Twins projector: Linear -> BatchNorm1d -> ReLU -> Linear (`projection_head.{0,1,3}`).
-#[derive(Module, Debug)]
-pub struct ProjectorHead {
-    l1: Linear,
-    bn_g: Param<Tensor<1>>,
-    bn_b: Param<Tensor<1>>,
-    #[module(skip)]
-    running_mean: Vec<f32>,
-    #[module(skip)]
-    running_var: Vec<f32>,
-    #[module(skip)]
-    num_batches_tracked: i64,
-    l2: Linear,
-}
-
-impl ProjectorHead {
-    /// Linear(d_in, hidden) -> BatchNorm1d(hidden) -> ReLU -> Linear(hidden, z).
-    pub(crate) fn new(d_in: usize, hidden: usize, z: usize, device: &Device) -> Self {
-        Self {
-            l1: Linear::new(d_in, hidden, true, device),
-            bn_g: constant([hidden], 1.0, device),
-            bn_b: constant([hidden], 0.0, device),
-            running_mean: vec![0.0; hidden],
-            running_var: vec![1.0; hidden],
-            num_batches_tracked: 0,
-            l2: Linear::new(hidden, z, true, device),
-        }
-    }
-
-    /// Train-mode forward (BatchNorm with batch statistics, biased variance, eps 1e-5).
-    /// y: [N, d_in] -> z: [N, z]
-    pub fn forward_train(&self, y: Tensor<2>) -> Tensor<2> {
-        let h = self.l1.forward(y);
-        let (var, mean) = h.clone().var_mean_bias(0);
-        let hn = (h - mean) / var.add_scalar(1e-5).sqrt();
-        let hn = hn * self.bn_g.val().unsqueeze_dim(0) + self.bn_b.val().unsqueeze_dim(0);
-        self.l2.forward(relu(hn))
-    }
-
-    /// Replace the first linear layer's weight (file layout `[hidden, d_in]`), e.g. to build the
-    /// fixtures' learned-ag projector from the stored mean-var one.
-    pub fn with_first_weight(
-        mut self,
-        torch_weight: &[f32],
-        hidden: usize,
-        d_in: usize,
-        device: &Device,
-    ) -> Self {
-        let mut t = vec![0.0f32; hidden * d_in];
-        for r in 0..hidden {
-            for c in 0..d_in {
-                t[c * hidden + r] = torch_weight[r * d_in + c];
-            }
-        }
-        self.l1.w = Param::from_tensor(from_host(t, [d_in, hidden], device));
-        self
-    }
-
-    /// First linear layer weight in file layout `[hidden, d_in]`.
-    pub fn first_weight(&self) -> (Vec<f32>, usize, usize) {
-        let [d_in, hidden] = self.l1.w.dims();
-        let v: Vec<f32> = crate::to_vec(self.l1.w.val());
-        let mut t = vec![0.0f32; v.len()];
-        for c in 0..d_in {
-            for r in 0..hidden {
-                t[r * d_in + c] = v[c * hidden + r];
-            }
-        }
-        (t, hidden, d_in)
-    }
-}
-
-impl Named for ProjectorHead {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        self.l1.visit_named(&join(prefix, "0"), v);
-        v.param(&join(prefix, "1.weight"), &mut self.bn_g, Layout::Plain);
-        v.param(&join(prefix, "1.bias"), &mut self.bn_b, Layout::Plain);
-        let n = self.running_mean.len();
-        v.buffer(
-            &join(prefix, "1.running_mean"),
-            &[n],
-            &mut self.running_mean,
-        );
-        v.buffer(&join(prefix, "1.running_var"), &[n], &mut self.running_var);
-        v.int_scalar(
-            &join(prefix, "1.num_batches_tracked"),
-            &mut self.num_batches_tracked,
-        );
-        self.l2.visit_named(&join(prefix, "3"), v);
-    }
-}
-
-/// The pre-training heads every model-A checkpoint carries.
-#[derive(Module, Debug)]
-pub struct PretrainHeads {
-    /// `learn_reduction_feats`: Linear(D -> 16) per RED token (learned-ag).
-    learn_reduction_feats: Linear,
-    /// `projection_head` (absent for [`Projector::None`] and [`Projector::RedMae`]).
-    pub projection_head: Option<ProjectorHead>,
-    /// red-mae reconstruction decoder (only for [`Projector::RedMae`]).
-    pub(crate) mae: Option<crate::pretrain::MaeDecoder>,
-}
-
-impl Named for PretrainHeads {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        self.learn_reduction_feats
-            .visit_named(&join(prefix, "learn_reduction_feats"), v);
-        if let Some(p) = &mut self.projection_head {
-            p.visit_named(&join(prefix, "projection_head"), v);
-        }
-        if let Some(m) = &mut self.mae {
-            m.visit_named(prefix, v);
-        }
     }
 }
 
@@ -249,33 +96,6 @@ impl Named for RedMotionA {
 
 crate::weights::impl_weight_io!(RedMotionA, ModelAConfig);
 
-/// Model A inputs as device tensors (built once by [`ModelAInputs::to_batch`]).
-#[derive(Debug, Clone)]
-pub struct ABatch {
-    /// [B, N] token types.
-    pub env_idx: Tensor<2, Int>,
-    /// [B, N, 2] token positions / max_dist.
-    pub env_pos: Tensor<3>,
-    /// [B, N] view-B token types (pre-training only).
-    pub env_idx_b: Option<Tensor<2, Int>>,
-    /// [B, N, 2] view-B positions / max_dist.
-    pub env_pos_b: Option<Tensor<3>>,
-    /// [B, W, 1, 3w] block-local attention mask.
-    pub local_mask: LocalMask<4>,
-    /// [B, 1, 1, N] RED cross-attention key bias.
-    pub red_bias: Tensor<4>,
-    /// [B, N] 1 for real tokens, 0 for padding.
-    pub env_valid: Tensor<2>,
-    /// [B, T] ego token types.
-    pub ego_idx: Tensor<2, Int>,
-    /// [B, T, 2] ego positions / max_dist.
-    pub ego_pos: Tensor<3>,
-    /// [B, T, 1] temporal feature t/(T-1).
-    pub ego_time: Tensor<3>,
-    /// Batch rows.
-    pub batch: usize,
-}
-
 /// Model A forward outputs.
 #[derive(Debug, Clone)]
 pub struct AOutput {
@@ -310,32 +130,6 @@ pub struct AIntermediates {
     pub head_out: Tensor<2>,
 }
 
-impl ABatch {
-    /// Rows `start..end` of the batch (all tensors narrowed along dim 0, no copy).
-    pub fn rows(&self, start: usize, end: usize) -> ABatch {
-        let len = end - start;
-        ABatch {
-            env_idx: self.env_idx.clone().narrow(0, start, len),
-            env_pos: self.env_pos.clone().narrow(0, start, len),
-            env_idx_b: self
-                .env_idx_b
-                .as_ref()
-                .map(|t| t.clone().narrow(0, start, len)),
-            env_pos_b: self
-                .env_pos_b
-                .as_ref()
-                .map(|t| t.clone().narrow(0, start, len)),
-            local_mask: self.local_mask.rows(start, len),
-            red_bias: self.red_bias.clone().narrow(0, start, len),
-            env_valid: self.env_valid.clone().narrow(0, start, len),
-            ego_idx: self.ego_idx.clone().narrow(0, start, len),
-            ego_pos: self.ego_pos.clone().narrow(0, start, len),
-            ego_time: self.ego_time.clone().narrow(0, start, len),
-            batch: len,
-        }
-    }
-}
-
 impl AOutput {
     /// Concatenate per-row outputs along the batch axis.
     fn cat(parts: Vec<AOutput>) -> AOutput {
@@ -359,66 +153,6 @@ impl AOutput {
                 head_out: cat!(inter.head_out),
             },
         }
-    }
-}
-
-impl ModelAInputs {
-    /// The one conversion of plain arrays into device tensors.
-    pub fn to_batch(&self, config: &ModelAConfig, device: &Device) -> Result<ABatch> {
-        self.validate(config)?;
-        let (b, n, t) = (self.batch, self.n_tokens, config.history);
-        let inv = 1.0 / config.max_dist;
-        let idx = |v: &[i32]| v.iter().map(|&x| x as i64).collect::<Vec<_>>();
-        let pos = |v: &[f32]| v.iter().map(|&x| x * inv).collect::<Vec<_>>();
-        let blocked: Vec<bool> = if config.legacy_inverted_red_mask {
-            self.env_mask.clone()
-        } else {
-            // RED tokens attend to real tokens; a sample without any real token attends to all
-            // positions instead of producing NaN.
-            let mut blk: Vec<bool> = self.env_mask.iter().map(|&m| !m).collect();
-            for r in 0..b {
-                if blk[r * n..(r + 1) * n].iter().all(|&x| x) {
-                    blk[r * n..(r + 1) * n].iter_mut().for_each(|x| *x = false);
-                }
-            }
-            blk
-        };
-        let mut time = Vec::with_capacity(b * t);
-        for _ in 0..b {
-            for s in 0..t {
-                time.push(if t > 1 {
-                    s as f32 / (t - 1) as f32
-                } else {
-                    0.0
-                });
-            }
-        }
-        Ok(ABatch {
-            env_idx: int_from_host(idx(&self.env_idx), [b, n], device),
-            env_pos: from_host(pos(&self.env_pos), [b, n, 2], device),
-            env_idx_b: self
-                .env_idx_b
-                .as_ref()
-                .map(|v| int_from_host(idx(v), [b, n], device)),
-            env_pos_b: self
-                .env_pos_b
-                .as_ref()
-                .map(|v| from_host(pos(v), [b, n, 2], device)),
-            local_mask: masks::block_local_mask(&self.env_mask, b, n, config.window, device),
-            red_bias: masks::key_bias(&blocked, b, n, f32::NEG_INFINITY, device),
-            env_valid: from_host(
-                self.env_mask
-                    .iter()
-                    .map(|&m| if m { 1.0 } else { 0.0 })
-                    .collect(),
-                [b, n],
-                device,
-            ),
-            ego_idx: int_from_host(idx(&self.ego_idx), [b, t], device),
-            ego_pos: from_host(pos(&self.ego_pos), [b, t, 2], device),
-            ego_time: from_host(time, [b, t, 1], device),
-            batch: b,
-        })
     }
 }
 
@@ -474,7 +208,7 @@ impl RedMotionA {
                 projection_head: (proj_in > 0)
                     .then(|| ProjectorHead::new(proj_in, c.projector_hidden, c.z_dim, device)),
                 mae: (c.projector == Projector::RedMae)
-                    .then(|| crate::pretrain::MaeDecoder::new(c, device)),
+                    .then(|| crate::heads::MaeDecoder::new(c, device)),
             },
             config: config.clone(),
         })
@@ -602,7 +336,7 @@ impl RedMotionA {
     /// Outside autodiff the batch is split into row chunks that run in parallel on the rayon
     /// pool (every sample is independent), which keeps both the elementwise ops (single-threaded
     /// in burn's CPU backend) and the per-op buffers small; the result is the same as one pass.
-    pub fn forward(&self, batch: &ABatch) -> AOutput {
+    pub fn forward(&self, batch: &ATensors) -> AOutput {
         let b = batch.batch;
         let drop = Dropout::default();
         if !crate::parallel::splittable(&batch.env_pos) || b <= 1 {
@@ -618,12 +352,12 @@ impl RedMotionA {
     /// CrossTransformer (attention weights and output projection). Random masks come from
     /// burn's seeded generator ([`burn::tensor::Device::seed`]). With `dropout = 0` it equals
     /// [`Self::forward`]. Runs as one pass (no row-chunk parallelism), on any device.
-    pub fn forward_train(&self, batch: &ABatch) -> AOutput {
+    pub fn forward_train(&self, batch: &ATensors) -> AOutput {
         self.forward_rows(batch, Dropout::new(self.config.dropout))
     }
 
     /// One pass over all rows of `batch`.
-    fn forward_rows(&self, batch: &ABatch, drop: Dropout) -> AOutput {
+    fn forward_rows(&self, batch: &ATensors, drop: Dropout) -> AOutput {
         let c = &self.config;
         let (token_embeddings, local) = self.encode_env_with(
             batch.env_idx.clone(),
@@ -688,7 +422,7 @@ impl RedMotionA {
     }
 
     /// RED tokens of the pre-training view B (or view A when `view_b` is false). -> [B, R, D]
-    pub fn red_tokens_of_view(&self, batch: &ABatch, view_b: bool) -> Result<Tensor<3>> {
+    pub fn red_tokens_of_view(&self, batch: &ATensors, view_b: bool) -> Result<Tensor<3>> {
         let (idx, pos) = if view_b {
             match (&batch.env_idx_b, &batch.env_pos_b) {
                 (Some(i), Some(p)) => (i.clone(), p.clone()),
@@ -726,13 +460,4 @@ impl RedMotionA {
             }
         }
     }
-}
-
-/// Concatenated mean and unbiased variance over the token axis.
-/// x: [B, T, D] -> [B, 2D]
-pub(crate) fn token_mean_var(x: Tensor<3>) -> Tensor<2> {
-    let [b, _, d] = x.dims();
-    let mean = x.clone().mean_dim(1).reshape([b, d]);
-    let var = x.var(1).reshape([b, d]);
-    Tensor::cat(vec![mean, var], 1)
 }

@@ -5,15 +5,14 @@
 //! the RBT augmentation: positions rotated and shifted, types, order and mask unchanged) and
 //! the past trajectory; none uses the future.
 
-use burn::module::Module;
 use burn::tensor::{Distribution, Int, Tensor};
 
-use crate::config::{ModelAConfig, Projector};
+use crate::config::Projector;
 use crate::error::{ModelError, Result};
-use crate::masks::LocalMask;
-use crate::model_a::{ABatch, LocalLayer, RedMotionA, token_mean_var};
-use crate::nn::{Dropout, Embedding};
-use crate::weights::{Named, ParamVisitor, join};
+use crate::heads::token_mean_var;
+use crate::inputs::ATensors;
+use crate::model_a::RedMotionA;
+use crate::nn::Dropout;
 
 /// The padding index of the token embedding: what red-mae writes at masked positions.
 const PAD_TOKEN: i64 = 10;
@@ -29,71 +28,6 @@ pub struct PretrainLoss {
     /// (GraphDINO: the batch mean of the teacher outputs, [D], that the centre moves towards);
     /// `None` for the others.
     pub state: Option<Tensor<1>>,
-}
-
-/// red-mae's reconstruction decoder: learned seed embeddings appended to the RED tokens, then
-/// block-local post-norm layers as in the local transformer (our key names:
-/// `reconstruction_seed_embedding`, `reconstruction_decoder.layers.i`).
-#[derive(Module, Debug)]
-pub(crate) struct MaeDecoder {
-    seeds: Embedding,
-    layers: Vec<LocalLayer>,
-}
-
-impl MaeDecoder {
-    pub(crate) fn new(c: &ModelAConfig, device: &burn::tensor::Device) -> Self {
-        Self {
-            seeds: Embedding::new(c.mae_tokens - c.red_tokens, c.dim, device),
-            layers: (0..c.mae_layers)
-                .map(|_| LocalLayer::new(c.dim, c.window, c.mae_ffn, device))
-                .collect(),
-        }
-    }
-
-    /// red: [B, R, D] -> reconstruction [B, N, D] of an N-token sequence (N = R + seeds used).
-    fn forward(
-        &self,
-        red: Tensor<3>,
-        n: usize,
-        mask: &LocalMask<4>,
-        drop: Dropout,
-    ) -> Result<Tensor<3>> {
-        let [b, r, d] = red.dims();
-        let table = self.seeds.table();
-        let available = table.dims()[0];
-        if n <= r || n - r > available {
-            return Err(ModelError::Input {
-                name: "env_idxs_src_tokens".into(),
-                message: format!(
-                    "red-mae reconstructs {} to {} tokens, the batch has {n}",
-                    r + 1,
-                    r + available
-                ),
-            });
-        }
-        let seeds = table
-            .slice([0..n - r, 0..d])
-            .unsqueeze_dim::<3>(0)
-            .expand([b, n - r, d]);
-        let mut x = Tensor::cat(vec![red, seeds], 1);
-        for l in &self.layers {
-            x = l.forward(x, mask, drop);
-        }
-        Ok(x)
-    }
-}
-
-impl Named for MaeDecoder {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        self.seeds
-            .visit_named(&join(prefix, "reconstruction_seed_embedding"), v);
-        for (i, l) in self.layers.iter_mut().enumerate() {
-            l.visit_named(
-                &join(prefix, &format!("reconstruction_decoder.layers.{i}")),
-                v,
-            );
-        }
-    }
 }
 
 /// Mean squared error over the valid positions and all channels.
@@ -126,7 +60,7 @@ fn random_position_mask(
 }
 
 impl RedMotionA {
-    fn view_b(&self, batch: &ABatch) -> Result<(Tensor<2, Int>, Tensor<3>)> {
+    fn view_b(&self, batch: &ATensors) -> Result<(Tensor<2, Int>, Tensor<3>)> {
         let pos = batch.env_pos_b.clone().ok_or_else(|| ModelError::Input {
             name: "env_pos_b".into(),
             message: "pre-training needs the RBT view B (an augmentation of the positions)".into(),
@@ -143,7 +77,7 @@ impl RedMotionA {
         &self,
         idx: Tensor<2, Int>,
         pos: Tensor<3>,
-        batch: &ABatch,
+        batch: &ATensors,
         drop: Dropout,
     ) -> Tensor<3> {
         let (_, local) = self.encode_env_with(idx, pos, &batch.local_mask, drop);
@@ -154,7 +88,7 @@ impl RedMotionA {
     /// batch with its RBT view B; `training` enables dropout (the reference pre-trains in train
     /// mode). BatchNorm in the projectors always uses the batch statistics (as the reference's
     /// train mode); Barlow Twins divides by the batch size.
-    pub fn pretrain_loss(&self, batch: &ABatch, training: bool) -> Result<PretrainLoss> {
+    pub fn pretrain_loss(&self, batch: &ATensors, training: bool) -> Result<PretrainLoss> {
         let c = self.config();
         let drop = if training {
             Dropout::new(c.dropout)

@@ -15,98 +15,16 @@
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::tensor::activation::softmax;
-use burn::tensor::{Bool, Device, Distribution, Int, Tensor, TensorData};
+use burn::tensor::{Bool, Distribution, Int, Tensor, TensorData};
 
-use crate::baseline::{
-    BaselineConfig, BaselineModel, BaselinePretrain, EnvEncoder, run_layers, view, visit_layers,
-};
+use crate::baseline::{BaselineModel, BaselinePretrain, run_layers, view};
 use crate::error::{ModelError, Result};
-use crate::model_a::{ABatch, LocalLayer, ProjectorHead};
+use crate::inputs::ATensors;
 use crate::nn::{Dropout, from_host};
 use crate::pretrain::PretrainLoss;
-use crate::weights::{Named, ParamVisitor, join};
 
 /// The pad token type that Traj-MAE writes into masked positions.
 const PAD_TYPE: i64 = 10;
-
-/// The pre-training heads of one method (empty for [`BaselinePretrain::None`]).
-#[derive(Module, Debug)]
-pub(crate) struct BaselineHeads {
-    /// PreTraM `env_projector`.
-    env_projector: Option<ProjectorHead>,
-    /// PreTraM `traj_projector`.
-    traj_projector: Option<ProjectorHead>,
-    /// Traj-MAE `traj_mae_decoder.layers` (empty unless Traj-MAE).
-    traj_mae_decoder: Vec<LocalLayer>,
-    /// GraphDINO `graph_dino_env_teacher`: never receives gradients (outputs detached).
-    teacher: Option<EnvEncoder>,
-    /// GraphDINO `teacher_centers` [1, D] (empty unless GraphDINO).
-    #[module(skip)]
-    teacher_centers: Vec<f32>,
-    /// GraphDINO `previous_centers` [1, D]: the teacher-logit mean of the last loss.
-    #[module(skip)]
-    previous_centers: Vec<f32>,
-}
-
-/// Gives every float parameter a fresh id and no gradient tracking (a detached deep copy).
-struct FreshCopy;
-
-impl ModuleMapper for FreshCopy {
-    fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        Param::from_tensor(p.val().detach()).set_require_grad(false)
-    }
-}
-
-impl BaselineHeads {
-    pub(crate) fn new(c: &BaselineConfig, encoder: &EnvEncoder, device: &Device) -> Self {
-        let proj = || ProjectorHead::new(c.dim, c.projector_hidden, c.z_dim, device);
-        let (pretram, mae, dino) = (
-            c.pretrain == BaselinePretrain::PreTraM,
-            c.pretrain == BaselinePretrain::TrajMae,
-            c.pretrain == BaselinePretrain::GraphDino,
-        );
-        let centres = if dino { vec![0.0; c.dim] } else { Vec::new() };
-        Self {
-            env_projector: pretram.then(proj),
-            traj_projector: pretram.then(proj),
-            traj_mae_decoder: if mae {
-                (0..c.mae_layers)
-                    .map(|_| LocalLayer::new(c.dim, c.window, c.mae_ffn, device))
-                    .collect()
-            } else {
-                Vec::new()
-            },
-            // separate parameter ids, so that an optimiser never mixes teacher and student
-            teacher: dino.then(|| encoder.clone().map(&mut FreshCopy)),
-            teacher_centers: centres.clone(),
-            previous_centers: centres,
-        }
-    }
-}
-
-impl Named for BaselineHeads {
-    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
-        if let Some(p) = &mut self.env_projector {
-            p.visit_named(&join(prefix, "env_projector"), v);
-        }
-        if let Some(p) = &mut self.traj_projector {
-            p.visit_named(&join(prefix, "traj_projector"), v);
-        }
-        visit_layers(
-            &mut self.traj_mae_decoder,
-            &join(prefix, "traj_mae_decoder"),
-            v,
-        );
-        if let Some(t) = &mut self.teacher {
-            t.visit_named(&join(prefix, "graph_dino_env_teacher"), v);
-            let d = self.teacher_centers.len();
-            let tc = join(prefix, "teacher_centers");
-            v.buffer(&tc, &[1, d], &mut self.teacher_centers);
-            let pc = join(prefix, "previous_centers");
-            v.buffer(&pc, &[1, d], &mut self.previous_centers);
-        }
-    }
-}
 
 /// Mean over the real tokens; a row without any real token gives 0 (the reference divides by
 /// zero there). x: [B, N, D], mask: [B, N] -> [B, D]
@@ -212,7 +130,7 @@ impl BaselineModel {
     /// Parts: PreTraM `tmcl`, `mcl`; Traj-MAE `mse`; GraphDINO `dino_ab` (teacher view A vs
     /// student view B), `dino_ba`. PreTraM and GraphDINO need view B (`env_pos_b`), an error
     /// otherwise. GraphDINO returns the new centre input [D] as `state` for [`Self::after_step`].
-    pub fn pretrain_loss(&self, batch: &ABatch, training: bool) -> Result<PretrainLoss> {
+    pub fn pretrain_loss(&self, batch: &ATensors, training: bool) -> Result<PretrainLoss> {
         let drop = if training {
             Dropout::new(self.config.dropout)
         } else {
@@ -229,7 +147,7 @@ impl BaselineModel {
     }
 
     /// PreTraM. -> loss = tmcl + mcl
-    fn pretram(&self, batch: &ABatch, drop: Dropout) -> Result<PretrainLoss> {
+    fn pretram(&self, batch: &ATensors, drop: Dropout) -> Result<PretrainLoss> {
         let (Some(env_p), Some(traj_p)) = (&self.heads.env_projector, &self.heads.traj_projector)
         else {
             return Err(ModelError::Config("PreTraM projectors missing".into()));
@@ -253,7 +171,7 @@ impl BaselineModel {
     }
 
     /// Traj-MAE on view A. -> loss = mse
-    fn traj_mae(&self, batch: &ABatch, drop: Dropout) -> Result<PretrainLoss> {
+    fn traj_mae(&self, batch: &ATensors, drop: Dropout) -> Result<PretrainLoss> {
         let enc = &self.road_env_encoder;
         let (idx, pos) = view(batch, false)?;
         let target = enc.embed(idx.clone(), pos.clone());
@@ -273,7 +191,7 @@ impl BaselineModel {
     }
 
     /// GraphDINO. -> loss = (dino_ab + dino_ba) / 2, state = new centre input [D]
-    fn graph_dino(&self, batch: &ABatch, drop: Dropout) -> Result<PretrainLoss> {
+    fn graph_dino(&self, batch: &ATensors, drop: Dropout) -> Result<PretrainLoss> {
         let Some(teacher) = &self.heads.teacher else {
             return Err(ModelError::Config("GraphDINO teacher missing".into()));
         };

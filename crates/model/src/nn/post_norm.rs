@@ -1,6 +1,7 @@
 //! Model A's post-norm transformer layers (`nn.TransformerEncoderLayer` semantics).
 
-use super::{Dropout, Ffn, LayerNorm, PackedAttn, by_row_chunks};
+use super::{BlockLocalAttn, Dropout, Ffn, LayerNorm, PackedAttn, by_row_chunks};
+use crate::masks::LocalMask;
 use crate::weights::{Named, ParamVisitor, join};
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
@@ -123,6 +124,43 @@ impl PostNormLayer {
 impl Named for PostNormLayer {
     fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
         self.attn.visit_named(&join(prefix, "attn"), v);
+        self.feed_forward
+            .visit_named(&join(prefix, "feed_forward"), v);
+    }
+}
+
+/// One post-norm block-local transformer layer (`road_env_encoder.encoder.layers.i`).
+#[derive(Module, Debug)]
+pub(crate) struct LocalLayer {
+    attention: BlockLocalAttn,
+    attention_norm: LayerNorm,
+    feed_forward: PostNormFfn,
+}
+
+impl LocalLayer {
+    /// One layer of width `d`, window `window`, FFN width `ffn`.
+    pub(crate) fn new(d: usize, window: usize, ffn: usize, device: &Device) -> Self {
+        Self {
+            attention: BlockLocalAttn::new(d, window, device),
+            attention_norm: LayerNorm::new(d, 1e-5, device),
+            feed_forward: PostNormFfn::new(d, ffn, device),
+        }
+    }
+
+    /// x: [B, N, D], mask: [B, W, 1, 3w] -> [B, N, D]; `drop` on both sublayer outputs.
+    pub(crate) fn forward(&self, x: Tensor<3>, mask: &LocalMask<4>, drop: Dropout) -> Tensor<3> {
+        let a = self.attention.forward(x.clone(), mask);
+        let x = self.attention_norm.forward(x + drop.apply(a));
+        self.feed_forward.forward(x, drop)
+    }
+}
+
+impl Named for LocalLayer {
+    fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
+        self.attention
+            .visit_named(&join(prefix, "attention.sublayer"), v);
+        self.attention_norm
+            .visit_named(&join(prefix, "attention.norm"), v);
         self.feed_forward
             .visit_named(&join(prefix, "feed_forward"), v);
     }
