@@ -6,7 +6,7 @@ use burn::tensor::{Device, Int, Tensor};
 
 use crate::config::{ModelAConfig, ModelBConfig};
 use crate::error::{ModelError, Result};
-use crate::masks::{self, LocalMask};
+use crate::masks::{self, HptrMask, LocalMask};
 use crate::nn::{from_host, int_from_host};
 use crate::store::{HostTensor, TensorMap};
 
@@ -428,4 +428,143 @@ impl ModelBInputs {
         }
         Ok(())
     }
+}
+
+/// Model B inputs as device tensors (built once by [`ModelBInputs::to_batch`]).
+#[derive(Debug, Clone)]
+pub struct BTensors {
+    pub(crate) scenes: usize,
+    pub(crate) n_target: usize,
+    pub(crate) n_map: usize,
+    pub(crate) n_tl: usize,
+    /// [S·8] target valid (any history step), host copy.
+    pub valid: Vec<bool>,
+    pub(crate) target_attr: Tensor<3>,
+    pub(crate) target_keep: Tensor<3>,
+    pub(crate) target_mask: HptrMask,
+    pub(crate) other_attr: Tensor<3>,
+    pub(crate) other_keep: Tensor<3>,
+    pub(crate) map_attr: Tensor<4>,
+    pub(crate) map_keep: Tensor<4>,
+    pub(crate) tl_attr: Tensor<4>,
+    pub(crate) tl_keep: Tensor<4>,
+    pub(crate) local_attn_mask: LocalMask<5>,
+    pub(crate) local_mask: HptrMask,
+    pub(crate) valid_f: Tensor<3>,
+    pub(crate) type_f: Tensor<2>,
+    pub(crate) ctx_mask: HptrMask,
+    pub(crate) latent_mask: HptrMask,
+    /// [S·8, 2985] decoder context validity, host copy.
+    pub context_valid: Vec<bool>,
+}
+
+impl BTensors {
+    /// Target rows `start..end` (rows are `scene * n_target + target`) as a batch of one scene
+    /// with `end - start` targets; tensors are narrowed along dim 0 (no copy).
+    pub fn rows(&self, start: usize, end: usize) -> BTensors {
+        let len = end - start;
+        let nb = self.scenes * self.n_target;
+        let n_ctx = self.context_valid.len() / nb.max(1);
+        let cut3 = |t: &Tensor<3>| t.clone().narrow(0, start, len);
+        let cut4 = |t: &Tensor<4>| t.clone().narrow(0, start, len);
+        BTensors {
+            scenes: 1,
+            n_target: len,
+            n_map: self.n_map,
+            n_tl: self.n_tl,
+            valid: self.valid[start..end].to_vec(),
+            target_attr: cut3(&self.target_attr),
+            target_keep: cut3(&self.target_keep),
+            target_mask: self.target_mask.rows(start, len),
+            other_attr: cut3(&self.other_attr),
+            other_keep: cut3(&self.other_keep),
+            map_attr: cut4(&self.map_attr),
+            map_keep: cut4(&self.map_keep),
+            tl_attr: cut4(&self.tl_attr),
+            tl_keep: cut4(&self.tl_keep),
+            local_attn_mask: self.local_attn_mask.rows(start, len),
+            local_mask: self.local_mask.rows(start, len),
+            valid_f: cut3(&self.valid_f),
+            type_f: self.type_f.clone().narrow(0, start, len),
+            ctx_mask: self.ctx_mask.rows(start, len),
+            latent_mask: self.latent_mask.rows(start, len),
+            context_valid: self.context_valid[start * n_ctx..end * n_ctx].to_vec(),
+        }
+    }
+}
+
+impl ModelBInputs {
+    /// The one conversion of plain arrays into device tensors.
+    pub fn to_batch(&self, c: &ModelBConfig, device: &Device) -> Result<BTensors> {
+        self.validate(c)?;
+        let nb = self.n_batch();
+        let (t, o, m, p, l) = (c.history, self.n_other, self.n_map, c.pl_nodes, self.n_tl);
+        let valid: Vec<bool> = (0..nb)
+            .map(|r| self.target_valid[r * t..(r + 1) * t].iter().any(|&x| x))
+            .collect();
+        let other_valid: Vec<bool> = (0..nb * o)
+            .map(|r| self.other_valid[r * t + t - 1])
+            .collect();
+        let other_attr = gather_last_step(&self.other_attr, nb * o, t, c.agent_attr);
+        let n_local = m * p + o;
+        let mut local_valid = Vec::with_capacity(nb * n_local);
+        for r in 0..nb {
+            local_valid.extend_from_slice(&self.map_valid[r * m * p..(r + 1) * m * p]);
+            local_valid.extend_from_slice(&other_valid[r * o..(r + 1) * o]);
+        }
+        let n_ctx = 1 + 1 + t + t * l + n_local + c.red_tokens;
+        let mut ctx_valid = Vec::with_capacity(nb * n_ctx);
+        for r in 0..nb {
+            ctx_valid.extend(std::iter::repeat_n(true, 2 + t));
+            ctx_valid.extend_from_slice(&self.tl_valid[r * t * l..(r + 1) * t * l]);
+            ctx_valid.extend_from_slice(&local_valid[r * n_local..(r + 1) * n_local]);
+            ctx_valid.extend(std::iter::repeat_n(true, c.red_tokens));
+        }
+        let latent_valid: Vec<bool> = valid
+            .iter()
+            .flat_map(|&v| std::iter::repeat_n(v, c.latents))
+            .collect();
+        Ok(BTensors {
+            scenes: self.scenes,
+            n_target: self.n_target,
+            n_map: m,
+            n_tl: l,
+            valid: valid.clone(),
+            target_attr: from_host(self.target_attr.clone(), [nb, t, c.agent_attr], device),
+            target_keep: masks::keep(&self.target_valid, nb, t, device),
+            target_mask: masks::hptr_mask(&self.target_valid, nb, t, device),
+            other_attr: from_host(other_attr, [nb, o, c.agent_attr], device),
+            other_keep: masks::keep(&other_valid, nb, o, device),
+            map_attr: from_host(self.map_attr.clone(), [nb, m, p, c.map_attr], device),
+            map_keep: from_host(bool_f32(&self.map_valid), [nb, m, p, 1], device),
+            tl_attr: from_host(self.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
+            tl_keep: from_host(bool_f32(&self.tl_valid), [nb, t, l, 1], device),
+            local_attn_mask: masks::exact_local_mask(
+                &local_valid,
+                nb,
+                n_local,
+                c.local_window,
+                device,
+            ),
+            local_mask: masks::hptr_mask(&local_valid, nb, n_local, device),
+            valid_f: from_host(bool_f32(&valid), [nb, 1, 1], device),
+            type_f: from_host(bool_f32(&self.target_type), [nb, 3], device),
+            ctx_mask: masks::hptr_mask(&ctx_valid, nb, n_ctx, device),
+            latent_mask: masks::hptr_mask(&latent_valid, nb, c.latents, device),
+            context_valid: ctx_valid,
+        })
+    }
+}
+
+fn gather_last_step(v: &[f32], rows: usize, t: usize, f: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows * f);
+    for r in 0..rows {
+        let base = (r * t + t - 1) * f;
+        out.extend_from_slice(&v[base..base + f]);
+    }
+    out
+}
+
+fn bool_f32(v: &[bool]) -> Vec<f32> {
+    v.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect()
 }

@@ -152,3 +152,13 @@ pub(crate) struct HptrMask {
 fn mask_tensor<const D: usize>(values: Vec<f32>, shape: [usize; D], device: &Device) -> Tensor<D> {
     Tensor::from_data(TensorData::new(values, shape), device)
 }
+
+impl HptrMask {
+    /// Rows `start..start + len` (dim 0).
+    pub(crate) fn rows(&self, start: usize, len: usize) -> Self {
+        Self {
+            bias: self.bias.clone().narrow(0, start, len),
+            any: self.any.clone().narrow(0, start, len),
+        }
+    }
+}

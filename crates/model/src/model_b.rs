@@ -5,9 +5,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::config::ModelBConfig;
 use crate::error::Result;
-use crate::inputs::ModelBInputs;
-use crate::masks::HptrMask;
-use crate::masks::{self, LocalMask};
+use crate::inputs::BTensors;
 use crate::nn::{
     CrossTransformer, Dropout, GegluFfn, HptrLayer, HptrMlp, LocalMha, from_host, normal,
 };
@@ -118,34 +116,6 @@ impl Named for RedMotionB {
 
 crate::weights::impl_weight_io!(RedMotionB, ModelBConfig);
 
-/// Model B inputs as device tensors (built once by [`ModelBInputs::to_batch`]).
-#[derive(Debug, Clone)]
-pub struct BBatch {
-    scenes: usize,
-    n_target: usize,
-    n_map: usize,
-    n_tl: usize,
-    /// [S·8] target valid (any history step), host copy.
-    pub valid: Vec<bool>,
-    target_attr: Tensor<3>,
-    target_keep: Tensor<3>,
-    target_mask: HptrMask,
-    other_attr: Tensor<3>,
-    other_keep: Tensor<3>,
-    map_attr: Tensor<4>,
-    map_keep: Tensor<4>,
-    tl_attr: Tensor<4>,
-    tl_keep: Tensor<4>,
-    local_attn_mask: LocalMask<5>,
-    local_mask: HptrMask,
-    valid_f: Tensor<3>,
-    type_f: Tensor<2>,
-    ctx_mask: HptrMask,
-    latent_mask: HptrMask,
-    /// [S·8, 2985] decoder context validity, host copy.
-    pub context_valid: Vec<bool>,
-}
-
 /// Model B outputs.
 #[derive(Debug, Clone)]
 pub struct BOutput {
@@ -190,54 +160,9 @@ pub struct BIntermediates {
     pub anchor_tokens: Tensor<3>,
 }
 
-impl HptrMask {
-    /// Rows `start..start + len` (dim 0).
-    fn rows(&self, start: usize, len: usize) -> Self {
-        Self {
-            bias: self.bias.clone().narrow(0, start, len),
-            any: self.any.clone().narrow(0, start, len),
-        }
-    }
-}
-
-impl BBatch {
-    /// Target rows `start..end` (rows are `scene * n_target + target`) as a batch of one scene
-    /// with `end - start` targets; tensors are narrowed along dim 0 (no copy).
-    pub fn rows(&self, start: usize, end: usize) -> BBatch {
-        let len = end - start;
-        let nb = self.scenes * self.n_target;
-        let n_ctx = self.context_valid.len() / nb.max(1);
-        let cut3 = |t: &Tensor<3>| t.clone().narrow(0, start, len);
-        let cut4 = |t: &Tensor<4>| t.clone().narrow(0, start, len);
-        BBatch {
-            scenes: 1,
-            n_target: len,
-            n_map: self.n_map,
-            n_tl: self.n_tl,
-            valid: self.valid[start..end].to_vec(),
-            target_attr: cut3(&self.target_attr),
-            target_keep: cut3(&self.target_keep),
-            target_mask: self.target_mask.rows(start, len),
-            other_attr: cut3(&self.other_attr),
-            other_keep: cut3(&self.other_keep),
-            map_attr: cut4(&self.map_attr),
-            map_keep: cut4(&self.map_keep),
-            tl_attr: cut4(&self.tl_attr),
-            tl_keep: cut4(&self.tl_keep),
-            local_attn_mask: self.local_attn_mask.rows(start, len),
-            local_mask: self.local_mask.rows(start, len),
-            valid_f: cut3(&self.valid_f),
-            type_f: self.type_f.clone().narrow(0, start, len),
-            ctx_mask: self.ctx_mask.rows(start, len),
-            latent_mask: self.latent_mask.rows(start, len),
-            context_valid: self.context_valid[start * n_ctx..end * n_ctx].to_vec(),
-        }
-    }
-}
-
 impl BOutput {
     /// Concatenate the outputs of consecutive row chunks and give them the shape of `x`.
-    fn cat(parts: Vec<BOutput>, x: &BBatch) -> BOutput {
+    fn cat(parts: Vec<BOutput>, x: &BTensors) -> BOutput {
         macro_rules! cat {
             ($($f:ident).+) => {
                 Tensor::cat(parts.iter().map(|p| p.$($f).+.clone()).collect(), 0)
@@ -278,19 +203,6 @@ impl BOutput {
     }
 }
 
-fn gather_last_step(v: &[f32], rows: usize, t: usize, f: usize) -> Vec<f32> {
-    let mut out = Vec::with_capacity(rows * f);
-    for r in 0..rows {
-        let base = (r * t + t - 1) * f;
-        out.extend_from_slice(&v[base..base + f]);
-    }
-    out
-}
-
-fn bool_f32(v: &[bool]) -> Vec<f32> {
-    v.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect()
-}
-
 /// Dropout of one model-B forward (all zero in inference).
 #[derive(Clone, Copy, Debug, Default)]
 struct BDropout {
@@ -298,69 +210,6 @@ struct BDropout {
     tf: Dropout,
     /// After the GEGLU gating.
     geglu: Dropout,
-}
-
-impl ModelBInputs {
-    /// The one conversion of plain arrays into device tensors.
-    pub fn to_batch(&self, c: &ModelBConfig, device: &Device) -> Result<BBatch> {
-        self.validate(c)?;
-        let nb = self.n_batch();
-        let (t, o, m, p, l) = (c.history, self.n_other, self.n_map, c.pl_nodes, self.n_tl);
-        let valid: Vec<bool> = (0..nb)
-            .map(|r| self.target_valid[r * t..(r + 1) * t].iter().any(|&x| x))
-            .collect();
-        let other_valid: Vec<bool> = (0..nb * o)
-            .map(|r| self.other_valid[r * t + t - 1])
-            .collect();
-        let other_attr = gather_last_step(&self.other_attr, nb * o, t, c.agent_attr);
-        let n_local = m * p + o;
-        let mut local_valid = Vec::with_capacity(nb * n_local);
-        for r in 0..nb {
-            local_valid.extend_from_slice(&self.map_valid[r * m * p..(r + 1) * m * p]);
-            local_valid.extend_from_slice(&other_valid[r * o..(r + 1) * o]);
-        }
-        let n_ctx = 1 + 1 + t + t * l + n_local + c.red_tokens;
-        let mut ctx_valid = Vec::with_capacity(nb * n_ctx);
-        for r in 0..nb {
-            ctx_valid.extend(std::iter::repeat_n(true, 2 + t));
-            ctx_valid.extend_from_slice(&self.tl_valid[r * t * l..(r + 1) * t * l]);
-            ctx_valid.extend_from_slice(&local_valid[r * n_local..(r + 1) * n_local]);
-            ctx_valid.extend(std::iter::repeat_n(true, c.red_tokens));
-        }
-        let latent_valid: Vec<bool> = valid
-            .iter()
-            .flat_map(|&v| std::iter::repeat_n(v, c.latents))
-            .collect();
-        Ok(BBatch {
-            scenes: self.scenes,
-            n_target: self.n_target,
-            n_map: m,
-            n_tl: l,
-            valid: valid.clone(),
-            target_attr: from_host(self.target_attr.clone(), [nb, t, c.agent_attr], device),
-            target_keep: masks::keep(&self.target_valid, nb, t, device),
-            target_mask: masks::hptr_mask(&self.target_valid, nb, t, device),
-            other_attr: from_host(other_attr, [nb, o, c.agent_attr], device),
-            other_keep: masks::keep(&other_valid, nb, o, device),
-            map_attr: from_host(self.map_attr.clone(), [nb, m, p, c.map_attr], device),
-            map_keep: from_host(bool_f32(&self.map_valid), [nb, m, p, 1], device),
-            tl_attr: from_host(self.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
-            tl_keep: from_host(bool_f32(&self.tl_valid), [nb, t, l, 1], device),
-            local_attn_mask: masks::exact_local_mask(
-                &local_valid,
-                nb,
-                n_local,
-                c.local_window,
-                device,
-            ),
-            local_mask: masks::hptr_mask(&local_valid, nb, n_local, device),
-            valid_f: from_host(bool_f32(&valid), [nb, 1, 1], device),
-            type_f: from_host(bool_f32(&self.target_type), [nb, 3], device),
-            ctx_mask: masks::hptr_mask(&ctx_valid, nb, n_ctx, device),
-            latent_mask: masks::hptr_mask(&latent_valid, nb, c.latents, device),
-            context_valid: ctx_valid,
-        })
-    }
 }
 
 /// Linear-interpolation upsampling matrix (PyTorch `interpolate(mode="linear",
@@ -431,7 +280,7 @@ impl RedMotionB {
     ///
     /// Outside autodiff the target rows are split into chunks that run in parallel on the rayon
     /// pool (every target row is independent); the result is the same as one pass.
-    pub fn forward(&self, x: &BBatch) -> BOutput {
+    pub fn forward(&self, x: &BTensors) -> BOutput {
         let nb = x.scenes * x.n_target;
         let drop = BDropout::default();
         if !crate::parallel::splittable(&x.target_attr) || nb <= 1 {
@@ -448,7 +297,7 @@ impl RedMotionB {
     /// gating (LocalMHA has none, as in the reference). Random masks come from burn's seeded
     /// generator ([`burn::tensor::Device::seed`]). With both rates 0 it equals [`Self::forward`].
     /// Runs as one pass (no row-chunk parallelism), on any device.
-    pub fn forward_train(&self, x: &BBatch) -> BOutput {
+    pub fn forward_train(&self, x: &BTensors) -> BOutput {
         let drop = BDropout {
             tf: Dropout::new(self.config.dropout),
             geglu: Dropout::new(self.config.geglu_dropout),
@@ -457,7 +306,7 @@ impl RedMotionB {
     }
 
     /// One pass over all rows of `x`.
-    fn forward_rows(&self, x: &BBatch, drop: BDropout) -> BOutput {
+    fn forward_rows(&self, x: &BTensors, drop: BDropout) -> BOutput {
         let c = &self.config;
         let d = c.hidden;
         let nb = x.scenes * x.n_target;
