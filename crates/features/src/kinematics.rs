@@ -175,7 +175,13 @@ impl CurrentMotion {
             self.heading
         };
         let max_speed = v0 + m.max_speed_gain;
-        let (mut p, mut v, mut turned) = (self.position, v0, 0.0f64);
+        // An infinite deceleration stops at once (standing still), not within the first step.
+        let start = if m.acceleration == f64::NEG_INFINITY {
+            0.0
+        } else {
+            v0
+        };
+        let (mut p, mut v, mut turned) = (self.position, start, 0.0f64);
         let mut out = Vec::with_capacity(horizon);
         for step in 0..self.lead_steps + horizon {
             let v1 = (v + m.acceleration * dt).clamp(0.0, max_speed.max(v));

@@ -740,38 +740,8 @@ fn history_attrs(e: &Episode, idx: usize) -> ([bool; 3], [f32; 3], i64) {
 
 /// Stage 1: packs one scene. Errors: fewer than 10 history steps before the current one, no
 /// tracks, or non-finite coordinates of valid states / map points.
-pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
-    if s.current_time_index < STEP_CURRENT {
-        return Err(FeatureError::bad_input(
-            &s.id,
-            "current_time_index",
-            format!(
-                "is {}, variant B needs {STEP_CURRENT} history steps before it",
-                s.current_time_index
-            ),
-        ));
-    }
-    if s.tracks.is_empty() {
-        return Err(FeatureError::NoSample {
-            scene: s.id.clone(),
-            what: "no tracks (variant B needs at least one agent)".into(),
-        });
-    }
-    check_finite(s)?;
-    let mut notes = Vec::new();
-    let polylines = collect_polylines(s, &mut notes);
-    let mut slots = chunk_polylines(&polylines);
-    let signals = collect_signals(s, &mut notes);
-    let mut e = collect_agents(s, &mut notes);
-    match e.role.iter().position(|r| r[0]) {
-        Some(sdc) => e.swap_slots(0, sdc),
-        None => notes.push(
-            "no SDC (reference: IndexError); slot 0 keeps track 0 and defines the scene frame"
-                .into(),
-        ),
-    }
-
-    // Scene frame: slot 0 at step 0.
+/// The scene frame (slot 0 at step 0, with the optional training jitter): its centre and yaw.
+fn scene_frame(s: &Scenario, e: &Episode, opts: &PackOptions) -> ([f32; 2], f32) {
     let mut center = [e.pos[0][0], e.pos[0][1]];
     let mut yaw = e.yaw[0];
     if let Some(j) = opts.scene_jitter {
@@ -784,7 +754,17 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
             yaw += rng.uniform_f32(-j.yaw, j.yaw);
         }
     }
-    let tf = SceneTransform::new(center, yaw);
+    (center, yaw)
+}
+
+/// Map polylines, agents (positions, velocities, yaws, goals) and stop points into the scene
+/// frame `tf`.
+fn into_scene_frame(
+    tf: &SceneTransform,
+    slots: &mut [MapSlot],
+    e: &mut Episode,
+    signals: Vec<Vec<Signal>>,
+) -> Vec<Vec<(usize, i64, [f32; 2])>> {
     for sl in slots.iter_mut() {
         for k in 0..N_PL_NODE {
             if sl.valid[k] {
@@ -814,22 +794,25 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
             e.goal[i][2] += tf.dyaw;
         }
     }
-    let signals: Vec<Vec<(usize, i64, [f32; 2])>> = signals
+    signals
         .into_iter()
         .map(|st| {
             st.into_iter()
                 .map(|(c, lane, p)| (c, lane, tf.point([p[0], p[1]])))
                 .collect()
         })
-        .collect();
+        .collect()
+}
 
-    // Map filter and repack.
+/// The map filter around the targets' histories and the repack into [`MapBlock`] (with its
+/// boundary); `with_map` is false when no polyline survives.
+fn reduce_map(slots: &mut [MapSlot], e: &Episode, notes: &mut Vec<String>) -> (MapBlock, bool) {
     let rel: Vec<[f32; 3]> = (0..N_HIST)
         .flat_map(|k| (0..e.n).map(move |i| (k, i)))
         .filter(|&(k, i)| e.role[i].iter().any(|&b| b) && e.valid[e.at(k, i)])
         .map(|(k, i)| e.pos[e.at(k, i)])
         .collect();
-    let kept = filter_map(&mut slots, &rel);
+    let kept = filter_map(slots, &rel);
     let with_map = !kept.is_empty();
     let mut map = MapBlock {
         valid: vec![false; N_PL * N_PL_NODE],
@@ -868,7 +851,15 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
         notes.push("no polyline survived the map filter (reference: crash in get_map_boundary); boundary 0".into());
     }
 
-    // Traffic lights on the reduced map.
+    (map, with_map)
+}
+
+/// The traffic lights of every step on the reduced map, and their history part.
+fn traffic_lights(
+    signals: &[Vec<(usize, i64, [f32; 2])>],
+    map: &MapBlock,
+    notes: &mut Vec<String>,
+) -> (TlBlock, TlBlock) {
     let mut tl = TlBlock::new(N_STEP);
     let mut tl_overflow = false;
     let mut slots_of: std::collections::HashMap<i64, Vec<usize>> = Default::default();
@@ -919,17 +910,31 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
         stop_dir: tl.stop_dir[..N_HIST * N_TL_STOP].to_vec(),
     };
 
-    // Agents.
-    let (sim, no_sim) = filter_agents(&e, &map, &mut notes);
+    (tl, history_tl)
+}
+
+/// The agent blocks: simulated agents (targets and their context) and the others, over all
+/// steps and over the history.
+struct PackedAgents {
+    agent: AgentBlock,
+    history_agent: AgentBlock,
+    cmd: Vec<[bool; N_CMD]>,
+    goal: Vec<[f32; 4]>,
+    agent_no_sim: AgentBlock,
+    history_agent_no_sim: AgentBlock,
+}
+
+fn pack_agents(e: &Episode, map: &MapBlock, notes: &mut Vec<String>) -> PackedAgents {
+    let (sim, no_sim) = filter_agents(e, map, notes);
     let mut agent = AgentBlock::new(N_STEP, N_AGENT, true);
     let mut history_agent = AgentBlock::new(N_HIST, N_AGENT, true);
     let mut cmd = vec![[false; N_CMD]; N_AGENT];
     let mut goal = vec![[0.0; 4]; N_AGENT];
     let sim_idx: Vec<usize> = (0..e.n).filter(|&i| sim[i]).collect();
     for (slot, &idx) in sim_idx.iter().take(N_AGENT).enumerate() {
-        fill_sim(&mut agent, slot, &e, idx, N_STEP);
-        fill_sim(&mut history_agent, slot, &e, idx, N_HIST);
-        let (t, sz, id) = history_attrs(&e, idx);
+        fill_sim(&mut agent, slot, e, idx, N_STEP);
+        fill_sim(&mut history_agent, slot, e, idx, N_HIST);
+        let (t, sz, id) = history_attrs(e, idx);
         history_agent.agent_type[slot] = t;
         history_agent.size[slot] = sz;
         history_agent.object_id[slot] = id;
@@ -946,9 +951,9 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
         ));
     }
     for (slot, &idx) in no_sim_idx.iter().take(N_AGENT_NO_SIM).enumerate() {
-        fill_no_sim(&mut agent_no_sim, slot, &e, idx, N_STEP);
-        fill_no_sim(&mut history_agent_no_sim, slot, &e, idx, N_HIST);
-        let (t, sz, id) = history_attrs(&e, idx);
+        fill_no_sim(&mut agent_no_sim, slot, e, idx, N_STEP);
+        fill_no_sim(&mut history_agent_no_sim, slot, e, idx, N_HIST);
+        let (t, sz, id) = history_attrs(e, idx);
         history_agent_no_sim.agent_type[slot] = t;
         history_agent_no_sim.size[slot] = sz;
         history_agent_no_sim.object_id[slot] = id;
@@ -963,18 +968,64 @@ pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
             "no road edge in the reduced map (reference: ValueError in find_dest when a pedestrian or off-lane agent is simulated); agent/dest is not computed anyway".into(),
         );
     }
+    PackedAgents {
+        agent,
+        history_agent,
+        cmd,
+        goal,
+        agent_no_sim,
+        history_agent_no_sim,
+    }
+}
+
+pub fn pack_scenario(s: &Scenario, opts: &PackOptions) -> Result<PackedScene> {
+    if s.current_time_index < STEP_CURRENT {
+        return Err(FeatureError::bad_input(
+            &s.id,
+            "current_time_index",
+            format!(
+                "is {}, variant B needs {STEP_CURRENT} history steps before it",
+                s.current_time_index
+            ),
+        ));
+    }
+    if s.tracks.is_empty() {
+        return Err(FeatureError::NoSample {
+            scene: s.id.clone(),
+            what: "no tracks (variant B needs at least one agent)".into(),
+        });
+    }
+    check_finite(s)?;
+    let mut notes = Vec::new();
+    let polylines = collect_polylines(s, &mut notes);
+    let mut slots = chunk_polylines(&polylines);
+    let signals = collect_signals(s, &mut notes);
+    let mut e = collect_agents(s, &mut notes);
+    match e.role.iter().position(|r| r[0]) {
+        Some(sdc) => e.swap_slots(0, sdc),
+        None => notes.push(
+            "no SDC (reference: IndexError); slot 0 keeps track 0 and defines the scene frame"
+                .into(),
+        ),
+    }
+    let (center, yaw) = scene_frame(s, &e, opts);
+    let tf = SceneTransform::new(center, yaw);
+    let signals = into_scene_frame(&tf, &mut slots, &mut e, signals);
+    let (map, with_map) = reduce_map(&mut slots, &e, &mut notes);
+    let (tl, history_tl) = traffic_lights(&signals, &map, &mut notes);
+    let agents = pack_agents(&e, &map, &mut notes);
     Ok(PackedScene {
         scenario_id: s.id.clone(),
         center,
         yaw,
         with_map,
-        agent,
-        cmd,
-        goal,
+        agent: agents.agent,
+        cmd: agents.cmd,
+        goal: agents.goal,
         dest: vec![-1; N_AGENT],
-        history_agent,
-        agent_no_sim,
-        history_agent_no_sim,
+        history_agent: agents.history_agent,
+        agent_no_sim: agents.agent_no_sim,
+        history_agent_no_sim: agents.history_agent_no_sim,
         map,
         tl,
         history_tl,
