@@ -37,6 +37,19 @@ fn decode_examples(bytes: &[u8]) -> usize {
         .sum()
 }
 
+fn decode_all_prost(bytes: &[u8]) -> usize {
+    let path = std::path::Path::new("<bench>");
+    RecordReader::new(path, bytes)
+        .map(|r| {
+            let r = r.expect("frame");
+            scene::womd::decode_scenario_prost(path, &r)
+                .expect("decode")
+                .tracks
+                .len()
+        })
+        .sum()
+}
+
 /// (benchmark name, file under `../shared`, decoder returning the number of tracks).
 type Case = (&'static str, &'static str, fn(&[u8]) -> usize);
 
@@ -75,6 +88,22 @@ fn bench(c: &mut Criterion) {
                     .sum::<usize>()
             })
         });
+        group.finish();
+    }
+    // The two Scenario decoders on the same bytes, one core: the hand decoder (`womd::wire`,
+    // what `decode_scenario` runs) against prost + conversion (its fallback).
+    for (name, rel) in [
+        (
+            "decoders_637f",
+            "data/womd/motion_data_one_scenario.tfrecord",
+        ),
+        ("decoders_ee51", "data/womd/womd_scenario_input.tfrecord"),
+    ] {
+        let Some(bytes) = load(rel) else { continue };
+        let mut group = c.benchmark_group(name);
+        group.throughput(Throughput::Bytes(bytes.len() as u64));
+        group.bench_function("wire", |b| b.iter(|| decode_all(&bytes)));
+        group.bench_function("prost", |b| b.iter(|| decode_all_prost(&bytes)));
         group.finish();
     }
 }

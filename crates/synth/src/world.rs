@@ -46,7 +46,7 @@ impl Timeline {
 
 /// Mixes the dataset seed and the scenario index into one well-spread 64-bit value
 /// (SplitMix64 finaliser), so that neighbouring indices give unrelated worlds.
-fn mix(seed: u64, index: u64) -> u64 {
+fn scene_seed(seed: u64, index: u64) -> u64 {
     let mut z = seed
         ^ index
             .wrapping_mul(0x9E37_79B9_7F4A_7C15)
@@ -58,7 +58,7 @@ fn mix(seed: u64, index: u64) -> u64 {
 
 /// The random stream of scene `index`'s AV2 facts (stream 3; 0-2 are map, simulation, sensor).
 pub(crate) fn fact_stream(seed: u64, index: u64) -> ChaCha8Rng {
-    stream(mix(seed, index), 3)
+    stream(scene_seed(seed, index), 3)
 }
 
 fn stream(key: u64, stream: u64) -> ChaCha8Rng {
@@ -91,7 +91,7 @@ pub fn generate_scenario_on(
             timeline.steps, timeline.current
         )));
     }
-    let key = mix(seed, index);
+    let key = scene_seed(seed, index);
     let mut map_rng = stream(key, 0);
     let mut sim_rng = stream(key, 1);
     let mut sensor_rng = stream(key, 2);

@@ -28,8 +28,9 @@ pub fn decode_scenario(path: &Path, record: &Record) -> Result<Scenario> {
     decode_scenario_prost(path, record)
 }
 
-/// The prost path of [`decode_scenario`].
-fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
+/// The prost path of [`decode_scenario`] alone (what it falls back to when the hand decoder
+/// gives up); public for the decoder benchmark and for checks of the two paths' agreement.
+pub fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
     let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| {
         let hint = if tf_example::ExampleScene::decode(path, record).is_ok() {
             " (the record is a WOMD v1.0 tf.Example: read it as a tf.Example file)"

@@ -5,16 +5,16 @@
 //! runs the same checks as [`super::convert::scenario_from_proto`]. It accepts exactly what
 //! prost accepts with the same values (last occurrence of a scalar wins, optional messages
 //! merge, packed and unpacked repeated scalars, unknown fields skipped, UTF-8 checked) and gives
-//! up ([`Bail`]) on anything else: malformed bytes, a failed check, or an encoding it leaves to
+//! up ([`FallBackToProst`]) on anything else: malformed bytes, a failed check, or an encoding it leaves to
 //! prost (groups, a second member of the `MapFeature` oneof). The caller then decodes with
 //! prost, which produces the error message (or, for the rare encodings, the scene).
 
 use crate::scenario::*;
 
 /// The fast path gave up; decode with prost instead.
-pub struct Bail;
+pub struct FallBackToProst;
 
-type R<T> = Result<T, Bail>;
+type WireResult<T> = Result<T, FallBackToProst>;
 
 const VARINT: u8 = 0;
 const FIXED64: u8 = 1;
@@ -22,14 +22,14 @@ const LEN: u8 = 2;
 const FIXED32: u8 = 5;
 
 /// A cursor over one message's bytes.
-struct Buf<'a> {
+struct WireCursor<'a> {
     b: &'a [u8],
     pos: usize,
 }
 
-impl<'a> Buf<'a> {
+impl<'a> WireCursor<'a> {
     fn new(b: &'a [u8]) -> Self {
-        Buf { b, pos: 0 }
+        WireCursor { b, pos: 0 }
     }
 
     #[inline]
@@ -39,41 +39,41 @@ impl<'a> Buf<'a> {
 
     /// LEB128, at most 10 bytes, the 10th at most 1 (prost's overflow rule).
     #[inline]
-    fn varint(&mut self) -> R<u64> {
+    fn varint(&mut self) -> WireResult<u64> {
         let mut v = 0u64;
         for i in 0..10 {
-            let byte = *self.b.get(self.pos).ok_or(Bail)?;
+            let byte = *self.b.get(self.pos).ok_or(FallBackToProst)?;
             self.pos += 1;
             v |= u64::from(byte & 0x7f) << (7 * i);
             if byte < 0x80 {
                 if i == 9 && byte > 1 {
-                    return Err(Bail);
+                    return Err(FallBackToProst);
                 }
                 return Ok(v);
             }
         }
-        Err(Bail)
+        Err(FallBackToProst)
     }
 
     /// (field number, wire type); groups and invalid wire types give up.
     #[inline]
-    fn key(&mut self) -> R<(u32, u8)> {
+    fn key(&mut self) -> WireResult<(u32, u8)> {
         let k = self.varint()?;
         if k > u64::from(u32::MAX) {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         let wt = (k & 7) as u8;
         let tag = (k as u32) >> 3;
         if tag == 0 || !matches!(wt, VARINT | FIXED64 | LEN | FIXED32) {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         Ok((tag, wt))
     }
 
     #[inline]
-    fn take(&mut self, n: usize) -> R<&'a [u8]> {
+    fn take(&mut self, n: usize) -> WireResult<&'a [u8]> {
         if self.b.len() - self.pos < n {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         let s = &self.b[self.pos..self.pos + n];
         self.pos += n;
@@ -81,91 +81,95 @@ impl<'a> Buf<'a> {
     }
 
     #[inline]
-    fn f64(&mut self) -> R<f64> {
+    fn f64(&mut self) -> WireResult<f64> {
         let s = self.take(8)?;
-        Ok(f64::from_le_bytes(s.try_into().map_err(|_| Bail)?))
+        Ok(f64::from_le_bytes(
+            s.try_into().map_err(|_| FallBackToProst)?,
+        ))
     }
 
     #[inline]
-    fn f32(&mut self) -> R<f32> {
+    fn f32(&mut self) -> WireResult<f32> {
         let s = self.take(4)?;
-        Ok(f32::from_le_bytes(s.try_into().map_err(|_| Bail)?))
+        Ok(f32::from_le_bytes(
+            s.try_into().map_err(|_| FallBackToProst)?,
+        ))
     }
 
     #[inline]
-    fn bytes(&mut self) -> R<&'a [u8]> {
+    fn bytes(&mut self) -> WireResult<&'a [u8]> {
         let n = self.varint()?;
         if n > (self.b.len() - self.pos) as u64 {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         self.take(n as usize)
     }
 
-    fn skip(&mut self, wt: u8) -> R<()> {
+    fn skip(&mut self, wt: u8) -> WireResult<()> {
         match wt {
             VARINT => self.varint().map(|_| ()),
             FIXED64 => self.take(8).map(|_| ()),
             LEN => self.bytes().map(|_| ()),
             FIXED32 => self.take(4).map(|_| ()),
-            _ => Err(Bail),
+            _ => Err(FallBackToProst),
         }
     }
 
     // Typed field readers: the wire type must be the declared one.
 
     #[inline]
-    fn double(&mut self, wt: u8) -> R<f64> {
+    fn double(&mut self, wt: u8) -> WireResult<f64> {
         if wt != FIXED64 {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         self.f64()
     }
 
     #[inline]
-    fn float(&mut self, wt: u8) -> R<f32> {
+    fn float(&mut self, wt: u8) -> WireResult<f32> {
         if wt != FIXED32 {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         self.f32()
     }
 
     #[inline]
-    fn int32(&mut self, wt: u8) -> R<i32> {
+    fn int32(&mut self, wt: u8) -> WireResult<i32> {
         if wt != VARINT {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         Ok(self.varint()? as i32)
     }
 
     #[inline]
-    fn int64(&mut self, wt: u8) -> R<i64> {
+    fn int64(&mut self, wt: u8) -> WireResult<i64> {
         if wt != VARINT {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         Ok(self.varint()? as i64)
     }
 
     #[inline]
-    fn boolean(&mut self, wt: u8) -> R<bool> {
+    fn boolean(&mut self, wt: u8) -> WireResult<bool> {
         if wt != VARINT {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         Ok(self.varint()? != 0)
     }
 
     #[inline]
-    fn message(&mut self, wt: u8) -> R<Buf<'a>> {
+    fn message(&mut self, wt: u8) -> WireResult<WireCursor<'a>> {
         if wt != LEN {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
-        Ok(Buf::new(self.bytes()?))
+        Ok(WireCursor::new(self.bytes()?))
     }
 
     /// One occurrence of a repeated double (packed or not).
-    fn doubles(&mut self, wt: u8, out: &mut Vec<f64>) -> R<()> {
+    fn doubles(&mut self, wt: u8, out: &mut Vec<f64>) -> WireResult<()> {
         match wt {
             LEN => {
-                let mut s = Buf::new(self.bytes()?);
+                let mut s = WireCursor::new(self.bytes()?);
                 out.reserve(s.b.len() / 8);
                 while s.more() {
                     out.push(s.f64()?);
@@ -176,15 +180,15 @@ impl<'a> Buf<'a> {
                 out.push(self.f64()?);
                 Ok(())
             }
-            _ => Err(Bail),
+            _ => Err(FallBackToProst),
         }
     }
 
     /// One occurrence of a repeated varint field (packed or not), mapped by `f`.
-    fn varints<T>(&mut self, wt: u8, out: &mut Vec<T>, f: fn(u64) -> T) -> R<()> {
+    fn varints<T>(&mut self, wt: u8, out: &mut Vec<T>, f: fn(u64) -> T) -> WireResult<()> {
         match wt {
             LEN => {
-                let mut s = Buf::new(self.bytes()?);
+                let mut s = WireCursor::new(self.bytes()?);
                 while s.more() {
                     out.push(f(s.varint()?));
                 }
@@ -194,7 +198,7 @@ impl<'a> Buf<'a> {
                 out.push(f(self.varint()?));
                 Ok(())
             }
-            _ => Err(Bail),
+            _ => Err(FallBackToProst),
         }
     }
 }
@@ -207,12 +211,12 @@ fn as_i64(v: u64) -> i64 {
     v as i64
 }
 
-fn check<T>(v: Option<T>) -> R<T> {
-    v.ok_or(Bail)
+fn check<T>(v: Option<T>) -> WireResult<T> {
+    v.ok_or(FallBackToProst)
 }
 
 /// `MapPoint`, merged into `p` (an optional message seen twice merges field by field).
-fn map_point_into(mut b: Buf, p: &mut MapPoint) -> R<()> {
+fn map_point_into(mut b: WireCursor, p: &mut MapPoint) -> WireResult<()> {
     while b.more() {
         let (tag, wt) = b.key()?;
         match tag {
@@ -225,7 +229,7 @@ fn map_point_into(mut b: Buf, p: &mut MapPoint) -> R<()> {
     Ok(())
 }
 
-fn map_point(b: Buf) -> R<MapPoint> {
+fn map_point(b: WireCursor) -> WireResult<MapPoint> {
     // The usual encodings: x, y, z once each as one-byte keys, in any order (27 bytes).
     if let Ok(a) = <&[u8; 27]>::try_from(b.b) {
         let mut p = MapPoint::default();
@@ -372,7 +376,7 @@ fn object_state_simple(b: &[u8]) -> Option<ObjectState> {
     Some(s)
 }
 
-fn object_state(mut b: Buf) -> R<ObjectState> {
+fn object_state(mut b: WireCursor) -> WireResult<ObjectState> {
     if let Some(s) = object_state_layout(b.b).or_else(|| object_state_simple(b.b)) {
         return Ok(s);
     }
@@ -396,7 +400,7 @@ fn object_state(mut b: Buf) -> R<ObjectState> {
     Ok(s)
 }
 
-fn track(mut b: Buf, steps_hint: usize) -> R<Track> {
+fn track(mut b: WireCursor, steps_hint: usize) -> WireResult<Track> {
     let (mut id, mut object_type) = (0i32, 0i32);
     let mut states = Vec::with_capacity(steps_hint);
     while b.more() {
@@ -416,7 +420,7 @@ fn track(mut b: Buf, steps_hint: usize) -> R<Track> {
     })
 }
 
-fn boundary(mut b: Buf) -> R<BoundarySegment> {
+fn boundary(mut b: WireCursor) -> WireResult<BoundarySegment> {
     let mut s = BoundarySegment::default();
     let mut t = 0i32;
     while b.more() {
@@ -433,7 +437,7 @@ fn boundary(mut b: Buf) -> R<BoundarySegment> {
     Ok(s)
 }
 
-fn neighbor(mut b: Buf) -> R<LaneNeighbor> {
+fn neighbor(mut b: WireCursor) -> WireResult<LaneNeighbor> {
     let mut n = LaneNeighbor::default();
     while b.more() {
         let (tag, wt) = b.key()?;
@@ -452,7 +456,7 @@ fn neighbor(mut b: Buf) -> R<LaneNeighbor> {
 
 /// Repeated `MapPoint` field occurrence. The first one reserves room for as many points as
 /// the rest of the message could hold (29 bytes each in the usual encoding).
-fn push_point(b: &mut Buf, wt: u8, out: &mut Vec<MapPoint>) -> R<()> {
+fn push_point(b: &mut WireCursor, wt: u8, out: &mut Vec<MapPoint>) -> WireResult<()> {
     if out.is_empty() {
         out.reserve((b.b.len() - b.pos) / 29 + 1);
     }
@@ -460,7 +464,7 @@ fn push_point(b: &mut Buf, wt: u8, out: &mut Vec<MapPoint>) -> R<()> {
     Ok(())
 }
 
-fn lane(mut b: Buf) -> R<LaneCenter> {
+fn lane(mut b: WireCursor) -> WireResult<LaneCenter> {
     let mut l = LaneCenter::default();
     let mut t = 0i32;
     while b.more() {
@@ -484,7 +488,7 @@ fn lane(mut b: Buf) -> R<LaneCenter> {
 }
 
 /// `RoadLine` / `RoadEdge` (type = 1, polyline = 2): the raw type and the points.
-fn line(mut b: Buf) -> R<(i32, Vec<MapPoint>)> {
+fn line(mut b: WireCursor) -> WireResult<(i32, Vec<MapPoint>)> {
     let mut t = 0i32;
     let mut pts = Vec::new();
     while b.more() {
@@ -498,7 +502,7 @@ fn line(mut b: Buf) -> R<(i32, Vec<MapPoint>)> {
     Ok((t, pts))
 }
 
-fn stop_sign(mut b: Buf) -> R<StopSign> {
+fn stop_sign(mut b: WireCursor) -> WireResult<StopSign> {
     let mut s = StopSign::default();
     while b.more() {
         let (tag, wt) = b.key()?;
@@ -511,7 +515,7 @@ fn stop_sign(mut b: Buf) -> R<StopSign> {
     Ok(s)
 }
 
-fn polygon(mut b: Buf) -> R<Vec<MapPoint>> {
+fn polygon(mut b: WireCursor) -> WireResult<Vec<MapPoint>> {
     let mut pts = Vec::new();
     while b.more() {
         let (tag, wt) = b.key()?;
@@ -523,7 +527,7 @@ fn polygon(mut b: Buf) -> R<Vec<MapPoint>> {
     Ok(pts)
 }
 
-fn map_feature(mut b: Buf) -> R<MapFeature> {
+fn map_feature(mut b: WireCursor) -> WireResult<MapFeature> {
     let mut id = 0i64;
     let mut kind = None;
     while b.more() {
@@ -559,7 +563,7 @@ fn map_feature(mut b: Buf) -> R<MapFeature> {
         };
         // A second oneof member merges (same kind) or replaces (other kind): left to prost.
         if kind.is_some() {
-            return Err(Bail);
+            return Err(FallBackToProst);
         }
         kind = Some(k);
     }
@@ -569,7 +573,7 @@ fn map_feature(mut b: Buf) -> R<MapFeature> {
     })
 }
 
-fn lane_state(mut b: Buf) -> R<TrafficSignalLaneState> {
+fn lane_state(mut b: WireCursor) -> WireResult<TrafficSignalLaneState> {
     let mut s = TrafficSignalLaneState::default();
     let mut state = 0i32;
     while b.more() {
@@ -585,7 +589,7 @@ fn lane_state(mut b: Buf) -> R<TrafficSignalLaneState> {
     Ok(s)
 }
 
-fn dynamic_state(mut b: Buf) -> R<DynamicMapState> {
+fn dynamic_state(mut b: WireCursor) -> WireResult<DynamicMapState> {
     let mut d = DynamicMapState::default();
     while b.more() {
         let (tag, wt) = b.key()?;
@@ -598,7 +602,7 @@ fn dynamic_state(mut b: Buf) -> R<DynamicMapState> {
 }
 
 /// (track index, difficulty) of a `RequiredPrediction`, unchecked.
-fn required(mut b: Buf) -> R<(i32, i32)> {
+fn required(mut b: WireCursor) -> WireResult<(i32, i32)> {
     let (mut index, mut difficulty) = (0i32, 0i32);
     while b.more() {
         let (tag, wt) = b.key()?;
@@ -611,9 +615,9 @@ fn required(mut b: Buf) -> R<(i32, i32)> {
     Ok((index, difficulty))
 }
 
-/// Decodes and checks one `Scenario` record. `Err(Bail)` means: use the prost path.
-pub fn decode(bytes: &[u8]) -> R<Scenario> {
-    let mut b = Buf::new(bytes);
+/// Decodes and checks one `Scenario` record. `Err(FallBackToProst)` means: use the prost path.
+pub fn decode(bytes: &[u8]) -> WireResult<Scenario> {
+    let mut b = WireCursor::new(bytes);
     let mut s = Scenario {
         source: SourceFormat::WomdScenario,
         ..Default::default()
@@ -633,7 +637,11 @@ pub fn decode(bytes: &[u8]) -> R<Scenario> {
             4 => b.varints(wt, &mut s.objects_of_interest, as_i32)?,
             5 => {
                 let raw = b.message(wt)?.b;
-                id = Some(std::str::from_utf8(raw).map_err(|_| Bail)?.to_owned());
+                id = Some(
+                    std::str::from_utf8(raw)
+                        .map_err(|_| FallBackToProst)?
+                        .to_owned(),
+                );
             }
             6 => sdc = Some(b.int32(wt)?),
             7 => s.dynamic_map_states.push(dynamic_state(b.message(wt)?)?),
@@ -644,16 +652,16 @@ pub fn decode(bytes: &[u8]) -> R<Scenario> {
         }
     }
     // The checks of `decode_scenario` and `scenario_from_proto`.
-    s.id = id.filter(|i| !i.is_empty()).ok_or(Bail)?;
+    s.id = id.filter(|i| !i.is_empty()).ok_or(FallBackToProst)?;
     let n = s.timestamps_seconds.len();
     if n == 0 || s.tracks.iter().any(|t| t.states.len() != n) {
-        return Err(Bail);
+        return Err(FallBackToProst);
     }
     let index = |v: i32| {
         usize::try_from(v)
             .ok()
             .filter(|&i| i < s.tracks.len())
-            .ok_or(Bail)
+            .ok_or(FallBackToProst)
     };
     s.sdc_track_index = sdc.map(index).transpose()?;
     s.tracks_to_predict = ttp
@@ -664,12 +672,12 @@ pub fn decode(bytes: &[u8]) -> R<Scenario> {
                 difficulty: check(Difficulty::from_i32(d))?,
             })
         })
-        .collect::<R<_>>()?;
+        .collect::<WireResult<_>>()?;
     s.current_time_index = usize::try_from(current)
         .ok()
         .filter(|&c| c < n)
-        .ok_or(Bail)?;
-    s.validate().map_err(|_| Bail)?;
+        .ok_or(FallBackToProst)?;
+    s.validate().map_err(|_| FallBackToProst)?;
     Ok(s)
 }
 
