@@ -564,6 +564,81 @@ pub struct BBatch {
 }
 
 impl BBatch {
+    /// Scenes preprocessed one at a time ([`BInputs`]) as one batch.
+    pub fn of_scenes(items: &[&BInputs]) -> BBatch {
+        macro_rules! cat {
+            ($f:ident) => {
+                items.iter().flat_map(|i| i.$f.iter().copied()).collect()
+            };
+        }
+        BBatch {
+            size: items.len(),
+            target_valid: cat!(target_valid),
+            target_type: cat!(target_type),
+            target_attr: cat!(target_attr),
+            other_valid: cat!(other_valid),
+            other_attr: cat!(other_attr),
+            map_valid: cat!(map_valid),
+            map_attr: cat!(map_attr),
+            tl_valid: cat!(tl_valid),
+            tl_attr: cat!(tl_attr),
+            ref_pos: cat!(ref_pos),
+            ref_rot: cat!(ref_rot),
+            ref_idx: cat!(ref_idx),
+            ref_role: cat!(ref_role),
+            ref_type: cat!(ref_type),
+            gt_valid: cat!(gt_valid),
+            gt_pos: cat!(gt_pos),
+            gt_vel: cat!(gt_vel),
+            gt_spd: cat!(gt_spd),
+            gt_yaw_bbox: cat!(gt_yaw_bbox),
+            gt_cmd: cat!(gt_cmd),
+            scenario_center: cat!(scenario_center),
+            scenario_yaw: items.iter().map(|i| i.scenario_yaw).collect(),
+            scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
+            object_id: cat!(target_object_id),
+            agent_object_id: cat!(agent_object_id),
+        }
+    }
+
+    /// Scenes `r` of the batch.
+    pub fn rows(&self, r: Range<usize>) -> BBatch {
+        let n = self.size;
+        macro_rules! take {
+            ($f:ident) => {
+                take_rows(&self.$f, n, &r)
+            };
+        }
+        BBatch {
+            size: r.len(),
+            target_valid: take!(target_valid),
+            target_type: take!(target_type),
+            target_attr: take!(target_attr),
+            other_valid: take!(other_valid),
+            other_attr: take!(other_attr),
+            map_valid: take!(map_valid),
+            map_attr: take!(map_attr),
+            tl_valid: take!(tl_valid),
+            tl_attr: take!(tl_attr),
+            ref_pos: take!(ref_pos),
+            ref_rot: take!(ref_rot),
+            ref_idx: take!(ref_idx),
+            ref_role: take!(ref_role),
+            ref_type: take!(ref_type),
+            gt_valid: take!(gt_valid),
+            gt_pos: take!(gt_pos),
+            gt_vel: take!(gt_vel),
+            gt_spd: take!(gt_spd),
+            gt_yaw_bbox: take!(gt_yaw_bbox),
+            gt_cmd: take!(gt_cmd),
+            scenario_center: take!(scenario_center),
+            scenario_yaw: take!(scenario_yaw),
+            scenario_id: take!(scenario_id),
+            object_id: take!(object_id),
+            agent_object_id: take!(agent_object_id),
+        }
+    }
+
     /// World position of a target-frame point `p` predicted for target `t` of scene `s`
     /// (README 3.5, float64).
     pub fn to_world(&self, s: usize, t: usize, p: [f64; 2]) -> [f64; 2] {
@@ -577,42 +652,6 @@ impl BBatch {
             sx * c - sy * sn + self.scenario_center[s * 2] as f64,
             sx * sn + sy * c + self.scenario_center[s * 2 + 1] as f64,
         ]
-    }
-}
-
-fn b_batch(items: Vec<BInputs>) -> BBatch {
-    macro_rules! cat {
-        ($f:ident) => {
-            items.iter().flat_map(|i| i.$f.iter().copied()).collect()
-        };
-    }
-    BBatch {
-        size: items.len(),
-        target_valid: cat!(target_valid),
-        target_type: cat!(target_type),
-        target_attr: cat!(target_attr),
-        other_valid: cat!(other_valid),
-        other_attr: cat!(other_attr),
-        map_valid: cat!(map_valid),
-        map_attr: cat!(map_attr),
-        tl_valid: cat!(tl_valid),
-        tl_attr: cat!(tl_attr),
-        ref_pos: cat!(ref_pos),
-        ref_rot: cat!(ref_rot),
-        ref_idx: cat!(ref_idx),
-        ref_role: cat!(ref_role),
-        ref_type: cat!(ref_type),
-        gt_valid: cat!(gt_valid),
-        gt_pos: cat!(gt_pos),
-        gt_vel: cat!(gt_vel),
-        gt_spd: cat!(gt_spd),
-        gt_yaw_bbox: cat!(gt_yaw_bbox),
-        gt_cmd: cat!(gt_cmd),
-        scenario_center: cat!(scenario_center),
-        scenario_yaw: items.iter().map(|i| i.scenario_yaw).collect(),
-        scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
-        object_id: cat!(target_object_id),
-        agent_object_id: cat!(agent_object_id),
     }
 }
 
@@ -691,6 +730,10 @@ impl Iterator for BBatchStream {
             let p = pack_scenario(&s, pack)?;
             Ok(vec![preprocess(&p, pre)])
         };
-        Some(self.core.next_items(&decode)?.map(b_batch))
+        Some(
+            self.core
+                .next_items(&decode)?
+                .map(|items| BBatch::of_scenes(&items.iter().collect::<Vec<_>>())),
+        )
     }
 }

@@ -317,6 +317,30 @@ pub struct ModelBInputs {
 }
 
 impl ModelBInputs {
+    /// The network's inputs of a batch of preprocessed scenes (features' fixed sizes: 8 targets,
+    /// 48 other agents, 128 map polylines, 24 traffic lights).
+    pub fn from_batch(b: &features::stream::BBatch) -> Self {
+        use features::b::preprocess::{N_MAP, N_OTHER, N_TARGET, N_TL};
+        ModelBInputs {
+            scenes: b.size,
+            n_target: N_TARGET,
+            n_other: N_OTHER,
+            n_map: N_MAP,
+            n_tl: N_TL,
+            target_valid: b.target_valid.clone(),
+            target_type: b.target_type.clone(),
+            target_attr: b.target_attr.clone(),
+            other_valid: b.other_valid.clone(),
+            other_attr: b.other_attr.clone(),
+            tl_valid: b.tl_valid.clone(),
+            tl_attr: b.tl_attr.clone(),
+            map_valid: b.map_valid.clone(),
+            map_attr: b.map_attr.clone(),
+        }
+    }
+}
+
+impl ModelBInputs {
     /// The reference tensor names of the forward arguments.
     pub const NAMES: [&'static str; 9] = [
         "target_valid",

@@ -6,9 +6,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use burn::tensor::activation::softmax;
 use features::b::pack::{PackOptions, pack_scenario};
-use features::b::preprocess::{
-    BInputs, N_MAP, N_OTHER, N_TARGET, N_TL, PreprocessOptions, preprocess,
-};
+use features::b::preprocess::{BInputs, PreprocessOptions, preprocess};
 use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
 use model::{Device, ModelBInputs, RedMotionB};
 use scene::Scenario;
@@ -75,34 +73,11 @@ impl ModelBPredictor {
     }
 
     /// The network inputs of several scenes (S = `items.len()`).
-    fn inputs(items: &[&BInputs]) -> ModelBInputs {
-        macro_rules! cat {
-            ($f:ident) => {
-                items.iter().flat_map(|i| i.$f.iter().copied()).collect()
-            };
-        }
-        ModelBInputs {
-            scenes: items.len(),
-            n_target: N_TARGET,
-            n_other: N_OTHER,
-            n_map: N_MAP,
-            n_tl: N_TL,
-            target_valid: cat!(target_valid),
-            target_type: cat!(target_type),
-            target_attr: cat!(target_attr),
-            other_valid: cat!(other_valid),
-            other_attr: cat!(other_attr),
-            tl_valid: cat!(tl_valid),
-            tl_attr: cat!(tl_attr),
-            map_valid: cat!(map_valid),
-            map_attr: cat!(map_attr),
-        }
-    }
-
     /// Forward of a chunk of scenes -> per scene, per target slot its modes (None: invalid).
     fn forward(&self, items: &[&BInputs]) -> Result<Vec<Vec<Option<Vec<Mode>>>>> {
         let c = self.model.config();
-        let batch = Self::inputs(items).to_batch(c, &self.device)?;
+        let scenes = features::stream::BBatch::of_scenes(items);
+        let batch = ModelBInputs::from_batch(&scenes).to_batch(c, &self.device)?;
         let out = self.model.forward(&batch);
         let [_, s, nt, k, h, _] = out.pred.dims();
         let mut conf = model::try_to_vec(softmax(out.conf_logits, 3))?;

@@ -28,7 +28,6 @@ use std::ops::Range;
 use burn::module::Module;
 use burn::optim::{GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
-use features::stream::BBatch;
 use model::device::DeviceSpec;
 
 use crate::config::Objective;
@@ -57,50 +56,12 @@ pub fn shard_ranges(n: usize, parts: usize) -> Vec<Range<usize>> {
 }
 
 /// Rows `r` of a row-major array that holds `n` rows of equal length.
-fn rows<T: Clone>(v: &[T], n: usize, r: &Range<usize>) -> Vec<T> {
-    let stride = v.len() / n.max(1);
-    v[r.start * stride..r.end * stride].to_vec()
-}
-
-/// Scenes `r` of a variant-B batch.
-pub fn b_rows(b: &BBatch, r: Range<usize>) -> BBatch {
-    let n = b.size;
-    BBatch {
-        size: r.len(),
-        target_valid: rows(&b.target_valid, n, &r),
-        target_type: rows(&b.target_type, n, &r),
-        target_attr: rows(&b.target_attr, n, &r),
-        other_valid: rows(&b.other_valid, n, &r),
-        other_attr: rows(&b.other_attr, n, &r),
-        map_valid: rows(&b.map_valid, n, &r),
-        map_attr: rows(&b.map_attr, n, &r),
-        tl_valid: rows(&b.tl_valid, n, &r),
-        tl_attr: rows(&b.tl_attr, n, &r),
-        ref_pos: rows(&b.ref_pos, n, &r),
-        ref_rot: rows(&b.ref_rot, n, &r),
-        ref_idx: rows(&b.ref_idx, n, &r),
-        ref_role: rows(&b.ref_role, n, &r),
-        ref_type: rows(&b.ref_type, n, &r),
-        gt_valid: rows(&b.gt_valid, n, &r),
-        gt_pos: rows(&b.gt_pos, n, &r),
-        gt_vel: rows(&b.gt_vel, n, &r),
-        gt_spd: rows(&b.gt_spd, n, &r),
-        gt_yaw_bbox: rows(&b.gt_yaw_bbox, n, &r),
-        gt_cmd: rows(&b.gt_cmd, n, &r),
-        scenario_center: rows(&b.scenario_center, n, &r),
-        scenario_yaw: rows(&b.scenario_yaw, n, &r),
-        scenario_id: rows(&b.scenario_id, n, &r),
-        object_id: rows(&b.object_id, n, &r),
-        agent_object_id: rows(&b.agent_object_id, n, &r),
-    }
-}
-
 impl Batch {
     /// Samples (A) or scenes (B) `r` of this batch.
     pub fn rows(&self, r: Range<usize>) -> Batch {
         match self {
             Batch::A(b) => Batch::A(b.rows(r)),
-            Batch::B(b) => Batch::B(b_rows(b, r)),
+            Batch::B(b) => Batch::B(b.rows(r)),
         }
     }
 }

@@ -84,29 +84,6 @@ impl BLoader {
     }
 }
 
-/// Model-B inputs of a batch. b: S scenes × 8 targets
-pub fn b_inputs(b: &BBatch, history: usize, pl_nodes: usize) -> ModelBInputs {
-    let s = b.size.max(1);
-    let nt = b.ref_idx.len() / s;
-    let rows = (s * nt).max(1);
-    ModelBInputs {
-        scenes: b.size,
-        n_target: nt,
-        n_other: b.other_valid.len() / (rows * history),
-        n_map: b.map_valid.len() / (rows * pl_nodes),
-        n_tl: b.tl_valid.len() / (rows * history),
-        target_valid: b.target_valid.clone(),
-        target_type: b.target_type.clone(),
-        target_attr: b.target_attr.clone(),
-        other_valid: b.other_valid.clone(),
-        other_attr: b.other_attr.clone(),
-        tl_valid: b.tl_valid.clone(),
-        tl_attr: b.tl_attr.clone(),
-        map_valid: b.map_valid.clone(),
-        map_attr: b.map_attr.clone(),
-    }
-}
-
 /// Targets that carry a role (sdc, interest, predict). -> [S·8]
 fn has_role(b: &BBatch) -> Vec<bool> {
     b.ref_role.chunks(3).map(|r| r.iter().any(|&x| x)).collect()
@@ -121,7 +98,7 @@ pub fn b_forward_loss(
     training: bool,
 ) -> Result<(BOutput, model::loss::HptrNll)> {
     let c = m.config();
-    let x = b_inputs(b, c.history, c.pl_nodes).to_batch(c, device)?;
+    let x = ModelBInputs::from_batch(b).to_batch(c, device)?;
     let out = if training {
         m.forward_train(&x)
     } else {
