@@ -28,7 +28,8 @@ pub struct Args {
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Training steps (default: the preset's `limits.max_steps`, 3000 for variant A and 700
-    /// for B, about 7 minutes each on a 2-core VM).
+    /// for B, about 7 minutes each on a 2-core VM); the cosine schedule's `t_max` follows
+    /// unless `--set schedule.t_max=...` is given.
     #[arg(long)]
     pub steps: Option<u64>,
     /// A guard on the training time in minutes: a run stopped by it is not reproducible (the
@@ -206,6 +207,15 @@ pub fn run(args: Args) -> Result<()> {
         train::TrainConfig::from_name_or_file(&config_name)?.with_overrides(&args.sets)?;
     if let Some(steps) = args.steps {
         config.limits.max_steps = Some(steps);
+        // The presets' cosine spans their step budget; another budget gets one that spans it
+        // too, unless the schedule is set explicitly.
+        if !args
+            .sets
+            .iter()
+            .any(|s| s.trim_start().starts_with("schedule.t_max"))
+        {
+            config.schedule.t_max = steps;
+        }
     }
     let Some(steps) = config.limits.max_steps else {
         anyhow::bail!(
