@@ -109,9 +109,9 @@ impl Named for ProjectorHead {
 pub struct PretrainHeads {
     /// `learn_reduction_feats`: Linear(D -> 16) per RED token (learned-ag).
     pub(crate) learn_reduction_feats: Linear,
-    /// `projection_head` (absent for [`Projector::None`] and [`Projector::RedMae`]).
+    /// `projection_head` (absent for [`Projector::None`](crate::config::Projector::None) and [`Projector::RedMae`](crate::config::Projector::RedMae)).
     pub projection_head: Option<ProjectorHead>,
-    /// red-mae reconstruction decoder (only for [`Projector::RedMae`]).
+    /// red-mae reconstruction decoder (only for [`Projector::RedMae`](crate::config::Projector::RedMae)).
     pub(crate) mae: Option<MaeDecoder>,
 }
 

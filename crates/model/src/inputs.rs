@@ -1,6 +1,7 @@
-//! Plain-array model inputs (no ML types), so that a feature crate can fill them without
-//! depending on burn. The single conversion into device tensors lives next to each model
-//! ([`ModelAInputs::to_batch`](crate::model_a), [`ModelBInputs::to_batch`](crate::model_b)).
+//! The networks' inputs: plain arrays ([`ModelAInputs`], [`ModelBInputs`]; no ML types, filled
+//! from the features crate's batches or from fixture tensors) and, beside each, the one
+//! conversion into device tensors ([`ModelAInputs::to_batch`] -> [`ATensors`],
+//! [`ModelBInputs::to_batch`] -> [`BTensors`]).
 
 use burn::tensor::{Device, Int, Tensor};
 

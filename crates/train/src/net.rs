@@ -136,7 +136,7 @@ impl TrainedNetwork {
     }
 }
 
-/// AdamW with the configured hyper-parameters (clipping is done globally by [`Net::gradients`]).
+/// AdamW with the configured hyper-parameters (clipping is done globally by [`TrainedNetwork::gradients`]).
 pub fn adamw(c: &OptimizerConfig) -> ModuleOptimizer {
     AdamWConfig::new()
         .with_beta_1(c.beta1)
