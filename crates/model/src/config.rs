@@ -639,10 +639,10 @@ pub struct BaselineConfig {
     #[serde(default)]
     pub pretrain: BaselinePretrain,
     /// PreTraM projector hidden width (1024).
-    #[serde(default = "default_projector_hidden")]
+    #[serde(default = "default_baseline_projector_hidden")]
     pub projector_hidden: usize,
     /// PreTraM projector output width (512).
-    #[serde(default = "default_z_dim")]
+    #[serde(default = "default_baseline_z_dim")]
     pub z_dim: usize,
     /// PreTraM InfoNCE temperature of both TMCL and MCL (0.07).
     #[serde(default = "default_pretram_temperature")]
@@ -670,10 +670,10 @@ pub struct BaselineConfig {
     pub dino_student_temp: f32,
 }
 
-fn default_projector_hidden() -> usize {
+fn default_baseline_projector_hidden() -> usize {
     1024
 }
-fn default_z_dim() -> usize {
+fn default_baseline_z_dim() -> usize {
     512
 }
 fn default_pretram_temperature() -> f32 {
@@ -722,8 +722,8 @@ impl BaselineConfig {
             max_dist: 50.0,
             dropout: default_dropout(),
             pretrain: BaselinePretrain::None,
-            projector_hidden: default_projector_hidden(),
-            z_dim: default_z_dim(),
+            projector_hidden: default_baseline_projector_hidden(),
+            z_dim: default_baseline_z_dim(),
             pretram_temperature: default_pretram_temperature(),
             mae_mask_ratio: default_mae_mask_ratio(),
             mae_layers: default_mae_layers(),

@@ -13,17 +13,24 @@ fn load(rel: &str) -> Option<Vec<u8>> {
     Some(std::fs::read(path).expect("read shared file"))
 }
 
-fn decode_all(bytes: &[u8]) -> usize {
+/// Tracks of every Scenario record of `bytes`, decoded by `decode`.
+fn tracks_decoded(
+    bytes: &[u8],
+    decode: fn(&std::path::Path, &Record) -> scene::Result<scene::Scenario>,
+) -> usize {
     let path = std::path::Path::new("<bench>");
     RecordReader::new(path, bytes)
         .map(|r| {
-            let r = r.expect("frame");
-            scene::womd::decode_scenario(path, &r)
+            decode(path, &r.expect("frame"))
                 .expect("decode")
                 .tracks
                 .len()
         })
         .sum()
+}
+
+fn decode_all(bytes: &[u8]) -> usize {
+    tracks_decoded(bytes, scene::womd::decode_scenario)
 }
 
 fn decode_examples(bytes: &[u8]) -> usize {
@@ -38,16 +45,7 @@ fn decode_examples(bytes: &[u8]) -> usize {
 }
 
 fn decode_all_prost(bytes: &[u8]) -> usize {
-    let path = std::path::Path::new("<bench>");
-    RecordReader::new(path, bytes)
-        .map(|r| {
-            let r = r.expect("frame");
-            scene::womd::decode_scenario_prost(path, &r)
-                .expect("decode")
-                .tracks
-                .len()
-        })
-        .sum()
+    tracks_decoded(bytes, scene::womd::decode_scenario_prost)
 }
 
 /// (benchmark name, file under `../shared`, decoder returning the number of tracks).
