@@ -1,10 +1,10 @@
-//! The PyTorch layers every block uses: linear, layer norm, embedding, dropout.
+//! The PyTorch layers every block uses: linear, layer norm, embedding (dropout: [`super::dropout`]).
 
 use super::{constant, normal, uniform};
 use crate::weights::{Layout, Named, ParamVisitor, join};
 use burn::module::{Module, Param};
 use burn::tensor::module as tmod;
-use burn::tensor::{Device, Distribution, Int, Tensor};
+use burn::tensor::{Device, Int, Tensor};
 
 /// Linear layer, PyTorch `nn.Linear` semantics (weight kept as `[in, out]`).
 #[derive(Module, Debug)]
@@ -90,41 +90,5 @@ impl Embedding {
 impl Named for Embedding {
     fn visit_named<V: ParamVisitor>(&mut self, prefix: &str, v: &mut V) {
         v.param(&join(prefix, "weight"), &mut self.w, Layout::Plain);
-    }
-}
-
-/// Dropout of one forward pass: rate 0 (the inference default) is the identity.
-///
-/// Active only in the training forwards (`forward_train`), never in inference.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub(crate) struct Dropout {
-    p: f64,
-}
-
-impl Dropout {
-    /// Dropout with drop probability `p` (clamped to [0, 1]).
-    pub(crate) fn new(p: f64) -> Self {
-        Self {
-            p: p.clamp(0.0, 1.0),
-        }
-    }
-
-    /// Whether this dropout changes anything.
-    pub(crate) fn active(self) -> bool {
-        self.p > 0.0
-    }
-
-    /// Zero each element with probability p and scale the kept ones by 1/(1-p).
-    /// x: any shape -> same shape
-    pub(crate) fn apply<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
-        if !self.active() {
-            return x;
-        }
-        if self.p >= 1.0 {
-            return x.zeros_like();
-        }
-        let keep = 1.0 - self.p;
-        let m = x.random_like(Distribution::Bernoulli(keep));
-        x * m.div_scalar(keep)
     }
 }

@@ -8,6 +8,7 @@
 
 mod attention;
 mod cross;
+mod dropout;
 mod ffn;
 mod hptr;
 mod layers;
@@ -17,6 +18,7 @@ mod tensors;
 
 pub(crate) use attention::*;
 pub(crate) use cross::*;
+pub(crate) use dropout::*;
 pub(crate) use ffn::*;
 pub(crate) use hptr::*;
 pub(crate) use layers::*;

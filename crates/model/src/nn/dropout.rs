@@ -1,0 +1,174 @@
+//! Dropout, with the keep mask drawn on the host for CPU tensors.
+//!
+//! Why: burn 0.22's `random_like(Bernoulli)` draws every element through ChaCha and a
+//! distribution sampler. In profiles of one training step on 2 cores that was 12 % of variant
+//! B's step (`tra-dec-b`, 2 scenes) and 3.5 % of variant A's (`paper-a`, batch 8). Here one
+//! draw from burn's seeded generator (so `Device::seed` still makes a run reproducible) seeds a
+//! counter-based generator (SplitMix64 of the element index), whose mask is the same whatever
+//! the thread count, and the mask already holds the `1/(1-p)` scale, so the whole dropout is
+//! one multiplication. Other devices and dtypes keep burn's Bernoulli draw.
+
+use super::from_host;
+use burn::tensor::{DType, Device, Distribution, Tensor};
+use rayon::prelude::*;
+
+/// Dropout of one forward pass: rate 0 (the inference default) is the identity.
+///
+/// Active only in the training forwards (`forward_train`), never in inference.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Dropout {
+    p: f64,
+}
+
+impl Dropout {
+    /// Dropout with drop probability `p` (clamped to [0, 1]).
+    pub(crate) fn new(p: f64) -> Self {
+        Self {
+            p: p.clamp(0.0, 1.0),
+        }
+    }
+
+    /// Whether this dropout changes anything.
+    pub(crate) fn active(self) -> bool {
+        self.p > 0.0
+    }
+
+    /// Zero each element with probability p and scale the kept ones by 1/(1-p).
+    /// x: any shape -> same shape
+    pub(crate) fn apply<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
+        if !self.active() {
+            return x;
+        }
+        if self.p >= 1.0 {
+            return x.zeros_like();
+        }
+        let keep = 1.0 - self.p;
+        let device = x.device();
+        if device == crate::cpu() && x.dtype() == DType::F32 {
+            let mask = keep_mask(draw_seed(&device), x.shape().num_elements(), keep);
+            let dims = x.dims();
+            return x * from_host(mask, dims, &device);
+        }
+        let m = x.random_like(Distribution::Bernoulli(keep));
+        x * m.div_scalar(keep)
+    }
+}
+
+/// A 63-bit seed from burn's generator of `device` (three 21-bit integers).
+fn draw_seed(device: &Device) -> u64 {
+    const SPAN: f64 = (1u64 << 21) as f64;
+    let draw = Tensor::<1>::random([3], Distribution::Uniform(0.0, SPAN), device);
+    draw.into_data().iter::<f64>().fold(0u64, |seed, v| {
+        (seed << 21) | (v.floor() as u64 & ((1 << 21) - 1))
+    })
+}
+
+/// SplitMix64's output function of one counter value.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Elements per parallel task (even, so that each task starts on a whole 64-bit draw).
+const MASK_CHUNK: usize = 1 << 16;
+
+/// The scaled keep mask of `n` elements: `1/keep` with probability `keep`, else 0. Element `i`
+/// uses half `i % 2` of draw `i / 2` of the generator seeded by `seed`, so the mask depends on
+/// nothing but (seed, n, keep).
+pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
+    // kept iff a uniform 32-bit draw u < threshold, so P(kept) = threshold / 2^32.
+    let threshold = (keep.clamp(0.0, 1.0) * 4_294_967_296.0).round() as u64;
+    let scale = (1.0 / keep) as f32;
+    let value = |u: u64| if u < threshold { scale } else { 0.0 };
+    let mut mask = vec![0f32; n];
+    mask.par_chunks_mut(MASK_CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            let first = (c * MASK_CHUNK / 2) as u64;
+            for (j, pair) in chunk.chunks_mut(2).enumerate() {
+                let counter =
+                    seed.wrapping_add((first + j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
+                let r = splitmix64(counter);
+                pair[0] = value(r & 0xFFFF_FFFF);
+                if let Some(second) = pair.get_mut(1) {
+                    *second = value(r >> 32);
+                }
+            }
+        });
+    mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mask_keeps_the_expected_share_with_the_scale() {
+        for keep in [0.9, 0.5, 0.1] {
+            let n = 200_001;
+            let m = keep_mask(7, n, keep);
+            let scale = (1.0 / keep) as f32;
+            assert!(m.iter().all(|&v| v == 0.0 || v == scale));
+            let kept = m.iter().filter(|&&v| v > 0.0).count() as f64 / n as f64;
+            // 5 binomial standard deviations.
+            let sd = (keep * (1.0 - keep) / n as f64).sqrt();
+            assert!((kept - keep).abs() < 5.0 * sd, "keep {keep}: kept {kept}");
+            // The scale keeps the mean: E[mask] = 1.
+            let mean = m.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+            assert!(
+                (mean - 1.0).abs() < 5.0 * sd / keep,
+                "keep {keep}: mean {mean}"
+            );
+        }
+    }
+
+    #[test]
+    fn mask_depends_only_on_its_seed() {
+        let a = keep_mask(11, 300_000, 0.7);
+        assert_eq!(a, keep_mask(11, 300_000, 0.7));
+        assert_ne!(a, keep_mask(12, 300_000, 0.7));
+        // A prefix of a longer mask is the shorter mask: tasks do not shift the stream.
+        assert_eq!(&keep_mask(11, 400_000, 0.7)[..300_000], &a[..]);
+        // Neighbouring elements are not correlated (both halves of a draw are used).
+        let both = a
+            .chunks(2)
+            .filter(|p| p.len() == 2 && p[0] > 0.0 && p[1] > 0.0)
+            .count();
+        let share = both as f64 / 150_000.0;
+        assert!(
+            (share - 0.49).abs() < 0.01,
+            "P(both kept) {share}, expected 0.49"
+        );
+    }
+
+    #[test]
+    fn dropout_is_reproducible_from_the_device_seed_and_differentiable() {
+        let _section = crate::seeded_rng::exclusive();
+        let device = crate::cpu().autodiff();
+        let drop = Dropout::new(0.25);
+        let x = || Tensor::<2>::ones([64, 33], &device).require_grad();
+        device.seed(5);
+        let (x1, y1) = {
+            let x = x();
+            (x.clone(), drop.apply(x.clone()))
+        };
+        device.seed(5);
+        let y2 = drop.apply(x());
+        let v1 = y1.clone().into_data().try_to_vec::<f32>().unwrap();
+        assert_eq!(v1, y2.into_data().try_to_vec::<f32>().unwrap());
+        // A second draw without reseeding differs.
+        let y3 = drop.apply(x());
+        assert_ne!(v1, y3.into_data().try_to_vec::<f32>().unwrap());
+        // d(sum y)/dx is the scaled mask itself.
+        let grads = y1.sum().backward();
+        let g = x1
+            .grad(&grads)
+            .unwrap()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        assert_eq!(g, v1);
+    }
+}
