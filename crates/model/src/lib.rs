@@ -21,6 +21,7 @@ pub mod masks;
 pub mod model_a;
 pub mod model_b;
 mod nn;
+pub use nn::with_generic_autodiff;
 mod parallel;
 pub mod precision;
 pub mod pretrain;

@@ -1,8 +1,10 @@
 //! Multi-head attention, and the one place that picks its implementation: our f32 CPU
-//! kernels ([`crate::host_attention`]), burn's fused kernel, or the decomposed matmul/softmax
-//! form (autodiff, dropout, PyTorch's NaN).
+//! kernels ([`crate::host_attention`]; for training on the CPU, the packed attention's
+//! differentiable op [`super::attention_grad`]), burn's fused kernel, or the decomposed
+//! matmul/softmax form (autodiff elsewhere, dropout at inference, PyTorch's NaN).
 
-use super::{Dropout, Linear, constant, uniform};
+use super::{Dropout, Linear, constant, host_training_applies, uniform};
+use crate::host_attention::train::PackedHeads;
 use crate::weights::{Layout, Named, ParamVisitor, join};
 use burn::module::{Module, Param};
 use burn::tensor::activation::softmax;
@@ -130,8 +132,19 @@ impl PackedAttn {
     ) -> Tensor<3> {
         let qkv = tmod::linear(x, self.in_w.val(), Some(self.in_b.val()));
         let h = self.heads;
+        let d = self.in_w.dims()[0];
+        if host_training_applies(&qkv) {
+            let at = PackedHeads {
+                q_col: 0,
+                k_col: d,
+                v_col: 2 * d,
+                heads: h,
+                dh: d / h,
+            };
+            let o = super::attention_grad::packed_attention(qkv, None, at, bias, drop);
+            return self.out.forward(o);
+        }
         if kernel_for(&qkv, drop, false) == Kernel::Host {
-            let d = self.in_w.dims()[0];
             let o =
                 crate::host_attention::packed_attention(qkv, None, [0, d, 2 * d], h, d / h, bias);
             return self.out.forward(o);
@@ -172,6 +185,17 @@ impl PackedAttn {
         let d = self.in_w.dims()[0];
         let q = self.proj(xq, 0, d);
         let kv = self.proj(xkv, d, 3 * d);
+        if !exact_nan && host_training_applies(&q) {
+            let at = PackedHeads {
+                q_col: 0,
+                k_col: 0,
+                v_col: d,
+                heads: self.heads,
+                dh: d / self.heads,
+            };
+            let o = super::attention_grad::packed_attention(q, Some(kv), at, bias, drop);
+            return self.out.forward(o);
+        }
         let kernel = kernel_for(&q, drop, exact_nan);
         if kernel == Kernel::Host {
             let (h, cols) = (self.heads, [0, 0, d]);

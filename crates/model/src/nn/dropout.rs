@@ -71,6 +71,27 @@ fn splitmix64(x: u64) -> u64 {
     z ^ (z >> 31)
 }
 
+/// A dropout mask by its generator: what an op stores instead of the mask itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct DropMask {
+    /// Seed of the counter-based generator.
+    pub(crate) seed: u64,
+    /// Keep probability, in (0, 1].
+    pub(crate) keep: f64,
+}
+
+impl Dropout {
+    /// The mask generator of one application of this dropout on `device`, drawn from burn's
+    /// generator as [`Dropout::apply`] does; `None` when inactive. Rate 1 is not representable
+    /// (keep = 0) and is clamped to keep 1e-12.
+    pub(crate) fn mask(self, device: &Device) -> Option<DropMask> {
+        self.active().then(|| DropMask {
+            seed: draw_seed(device),
+            keep: (1.0 - self.p).max(1e-12),
+        })
+    }
+}
+
 /// Elements per parallel task (even, so that each task starts on a whole 64-bit draw).
 const MASK_CHUNK: usize = 1 << 16;
 
@@ -78,26 +99,40 @@ const MASK_CHUNK: usize = 1 << 16;
 /// uses half `i % 2` of draw `i / 2` of the generator seeded by `seed`, so the mask depends on
 /// nothing but (seed, n, keep).
 pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
-    // kept iff a uniform 32-bit draw u < threshold, so P(kept) = threshold / 2^32.
-    let threshold = (keep.clamp(0.0, 1.0) * 4_294_967_296.0).round() as u64;
-    let scale = (1.0 / keep) as f32;
-    let value = |u: u64| if u < threshold { scale } else { 0.0 };
     let mut mask = vec![0f32; n];
+    let m = DropMask { seed, keep };
     mask.par_chunks_mut(MASK_CHUNK)
         .enumerate()
-        .for_each(|(c, chunk)| {
-            let first = (c * MASK_CHUNK / 2) as u64;
-            for (j, pair) in chunk.chunks_mut(2).enumerate() {
-                let counter =
-                    seed.wrapping_add((first + j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
-                let r = splitmix64(counter);
-                pair[0] = value(r & 0xFFFF_FFFF);
-                if let Some(second) = pair.get_mut(1) {
-                    *second = value(r >> 32);
-                }
-            }
-        });
+        .for_each(|(c, chunk)| fill_keep_mask(m, c * MASK_CHUNK, chunk));
     mask
+}
+
+/// Elements `first .. first + out.len()` of the mask [`keep_mask`] gives for `m`.
+pub(crate) fn fill_keep_mask(m: DropMask, first: usize, out: &mut [f32]) {
+    // kept iff a uniform 32-bit draw u < threshold, so P(kept) = threshold / 2^32.
+    let threshold = (m.keep.clamp(0.0, 1.0) * 4_294_967_296.0).round() as u64;
+    let scale = (1.0 / m.keep) as f32;
+    let value = |u: u64| if u < threshold { scale } else { 0.0 };
+    let draw = |j: usize| {
+        splitmix64(
+            m.seed
+                .wrapping_add((j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93)),
+        )
+    };
+    let (i, rest) = match out.split_first_mut() {
+        Some((v, tail)) if first % 2 == 1 => {
+            *v = value(draw(first / 2) >> 32);
+            (first + 1, tail)
+        }
+        _ => (first, out),
+    };
+    for (j, pair) in rest.chunks_mut(2).enumerate() {
+        let r = draw(i / 2 + j);
+        pair[0] = value(r & 0xFFFF_FFFF);
+        if let Some(second) = pair.get_mut(1) {
+            *second = value(r >> 32);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -131,6 +166,16 @@ mod tests {
         assert_ne!(a, keep_mask(12, 300_000, 0.7));
         // A prefix of a longer mask is the shorter mask: tasks do not shift the stream.
         assert_eq!(&keep_mask(11, 400_000, 0.7)[..300_000], &a[..]);
+        // Any window, odd starts included, is that window of the whole mask.
+        let m = DropMask {
+            seed: 11,
+            keep: 0.7,
+        };
+        for (first, len) in [(0, 5), (1, 4), (65_535, 3), (131_071, 70_000)] {
+            let mut part = vec![0f32; len];
+            fill_keep_mask(m, first, &mut part);
+            assert_eq!(part, &a[first..first + len], "window {first}+{len}");
+        }
         // Neighbouring elements are not correlated (both halves of a draw are used).
         let both = a
             .chunks(2)

@@ -7,6 +7,7 @@
 //! PyTorch / HPTR fill), built on the host from plain boolean masks by [`crate::masks`].
 
 mod attention;
+mod attention_grad;
 mod cross;
 mod dropout;
 mod ffn;
@@ -17,6 +18,8 @@ mod post_norm;
 mod tensors;
 
 pub(crate) use attention::*;
+pub(crate) use attention_grad::*;
+pub use attention_grad::with_generic_autodiff;
 pub(crate) use cross::*;
 pub(crate) use dropout::*;
 pub(crate) use ffn::*;

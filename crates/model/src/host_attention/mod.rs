@@ -12,7 +12,8 @@
 //! - [`attention`]: `[B, H, L, dh]` tensors (model B's dense attentions, tests);
 //! - [`packed_attention`]: heads straight from packed q/kv or qkv projections (`PackedAttn`);
 //! - [`block_local_attention`]: model A's block-local attention (`BlockLocalAttn`);
-//! - [`local_mha_attention`]: model B's rotary exact-window `LocalMHA`.
+//! - [`local_mha_attention`]: model B's rotary exact-window `LocalMHA`;
+//! - [`train`]: packed attention's training forward and backward.
 //!
 //! Semantics are those of burn's fused kernel (and PyTorch's where they agree): softmax over
 //! the keys of `scale·q·kᵀ + bias`; a NaN logit makes its whole row NaN, as in PyTorch; a row
@@ -27,6 +28,8 @@
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
+pub(crate) mod train;
+
 /// `true` when the kernels here can run tensors like `q`: f32 on the CPU backend, no autodiff
 /// (training keeps burn's differentiable ops; GPUs keep their fused kernels).
 pub(crate) fn applies<const D: usize>(q: &Tensor<D>) -> bool {
@@ -34,9 +37,9 @@ pub(crate) fn applies<const D: usize>(q: &Tensor<D>) -> bool {
 }
 
 /// A broadcastable bias `[bb, bh, bq, Lk]` (each of bb, bh, bq is 1 or the full size).
-struct Bias {
-    data: Vec<f32>,
-    dims: [usize; 4],
+pub(crate) struct Bias {
+    pub(crate) data: Vec<f32>,
+    pub(crate) dims: [usize; 4],
 }
 
 impl Bias {

@@ -1,0 +1,474 @@
+//! Packed multi-head attention as one differentiable op on the CPU (a burn backend extension
+//! with a written-out backward pass; the kernels are [`crate::host_attention::train`]).
+//!
+//! Used by [`super::PackedAttn`] for f32 autodiff tensors on the CPU
+//! ([`host_training_applies`]); other devices, and the reference in tests
+//! ([`with_generic_autodiff`]), keep burn's decomposed ops.
+
+use crate::host_attention::Bias;
+use crate::host_attention::train::{self, PackedHeads, PackedShapes};
+use crate::nn::{DropMask, Dropout};
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::{
+    Autodiff, AutodiffBackend, Backend, Dispatch, Flex, TensorMetadata, backend_extension,
+    tensor::FloatTensor,
+};
+use burn::tensor::{DType, Tensor, TensorData};
+use std::cell::Cell;
+
+thread_local! {
+    static GENERIC: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `f` with burn's generic autodiff ops instead of this crate's training kernels on the
+/// calling thread (the reference the kernels are tested against; model code picks its kernels
+/// on the thread that calls `forward`).
+pub fn with_generic_autodiff<R>(f: impl FnOnce() -> R) -> R {
+    let before = GENERIC.with(|g| g.replace(true));
+    let out = f();
+    GENERIC.with(|g| g.set(before));
+    out
+}
+
+/// `true` when the training kernels run `x`: an f32 autodiff tensor on the CPU, outside
+/// [`with_generic_autodiff`].
+pub(crate) fn host_training_applies<const D: usize>(x: &Tensor<D>) -> bool {
+    x.is_autodiff()
+        && x.dtype() == DType::F32
+        && x.device() == crate::cpu()
+        && !GENERIC.with(Cell::get)
+}
+
+/// Everything but the tensors: where the heads are, whether kv is q, the dropout of the
+/// attention weights.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PackedSpec {
+    pub(crate) heads: PackedHeads,
+    pub(crate) same: bool,
+    pub(crate) drop: Option<DropMask>,
+}
+
+/// The op: forward (output and the softmax weights) and backward (q and kv gradients).
+#[backend_extension(Flex, Autodiff)]
+pub(crate) trait PackedAttentionBackend: Backend {
+    /// q: [B, Lq, Cq], kv: [B, Lk, Ckv], bias: [bb, bh, bq, Lk] (broadcast) ->
+    /// (out [B, Lq, H·dh], weights [B·H, Lq, Lk])
+    fn packed_attention_with_weights(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+
+    /// (dq [B, Lq, Cq], dkv [B, Lk, Ckv]; with `spec.same` both are in dq and dkv is dq).
+    fn packed_attention_backward(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+}
+
+/// Contiguous f32 values of a CPU tensor (a view when it already is contiguous).
+fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
+    if t.is_contiguous() {
+        t
+    } else {
+        t.to_contiguous()
+    }
+}
+
+fn values(t: &FloatTensor<Flex>) -> &[f32] {
+    t.as_slice::<f32>()
+        .expect("packed attention tensors are contiguous f32 (checked by the caller)")
+}
+
+fn shape3(t: &FloatTensor<Flex>) -> [usize; 3] {
+    let dims = t.shape().to_vec();
+    dims.try_into()
+        .expect("packed attention projections are [B, L, C]")
+}
+
+fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+    FloatTensor::<Flex>::from_data(TensorData::new(values, shape))
+}
+
+fn shapes(q: &FloatTensor<Flex>, kv: &FloatTensor<Flex>) -> PackedShapes {
+    let ([b, lq, cq], [bk, lk, ckv]) = (shape3(q), shape3(kv));
+    assert_eq!(b, bk, "q and kv batch");
+    PackedShapes { b, lq, cq, lk, ckv }
+}
+
+impl PackedAttentionBackend for Flex {
+    fn packed_attention_with_weights(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (q, kv, bias) = (contiguous(q), contiguous(kv), contiguous(bias));
+        let sh = shapes(&q, &kv);
+        let dims: [usize; 4] = bias.shape().to_vec().try_into().expect("bias is 4-D");
+        assert_eq!(dims[3], sh.lk, "bias key length");
+        let bias = Bias {
+            data: values(&bias).to_vec(),
+            dims,
+        };
+        let (out, weights) = train::forward(
+            values(&q),
+            values(&kv),
+            sh,
+            spec.heads,
+            Some(&bias),
+            spec.drop,
+        );
+        let width = spec.heads.heads * spec.heads.dh;
+        let pairs = sh.b * spec.heads.heads;
+        (
+            tensor(out, vec![sh.b, sh.lq, width]),
+            tensor(weights, vec![pairs, sh.lq, sh.lk]),
+        )
+    }
+
+    fn packed_attention_backward(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (q, kv) = (contiguous(q), contiguous(kv));
+        let (weights, grad) = (contiguous(weights), contiguous(grad));
+        let sh = shapes(&q, &kv);
+        let (gq, gkv) = train::backward(
+            values(&q),
+            values(&kv),
+            values(&weights),
+            values(&grad),
+            sh,
+            spec.heads,
+            spec.drop,
+            spec.same,
+        );
+        let gq = tensor(gq, vec![sh.b, sh.lq, sh.cq]);
+        let gkv = if spec.same {
+            gq.clone()
+        } else {
+            tensor(gkv, vec![sh.b, sh.lk, sh.ckv])
+        };
+        (gq, gkv)
+    }
+}
+
+/// The node autodiff records: its backward runs the inner backend's written-out backward.
+#[derive(Debug)]
+struct PackedAttentionNode;
+
+impl<B: Backend + PackedAttentionBackend> Backward<B, 2> for PackedAttentionNode {
+    /// q, kv, the softmax weights, the spec.
+    type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, PackedSpec);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let [q_node, kv_node] = ops.parents;
+        let grad = grads.consume::<B>(&ops.node);
+        let (q, kv, weights, spec) = ops.state;
+        let (gq, gkv) = B::packed_attention_backward(q, kv, weights, grad, spec);
+        if let Some(node) = q_node {
+            grads.register::<B>(node.id, gq);
+        }
+        // Self-attention: kv is the same node as q, whose gradient already holds all three.
+        if !spec.same
+            && let Some(node) = kv_node
+        {
+            grads.register::<B>(node.id, gkv);
+        }
+    }
+}
+
+impl<B: Backend + PackedAttentionBackend, C: CheckpointStrategy> PackedAttentionBackend
+    for Autodiff<B, C>
+{
+    fn packed_attention_with_weights(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        bias: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let nodes = [q.node(), kv.node()];
+        let (q, kv) = (q.into_primitive(), kv.into_primitive());
+        let bias = bias.into_primitive();
+        match PackedAttentionNode
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let (out, weights) =
+                    B::packed_attention_with_weights(q.clone(), kv.clone(), bias, spec);
+                let out = prep.finish((q, kv, weights.clone(), spec), out);
+                (out, <Self as AutodiffBackend>::from_inner(weights))
+            }
+            OpsKind::UnTracked(prep) => {
+                let (out, weights) = B::packed_attention_with_weights(q, kv, bias, spec);
+                (
+                    prep.finish(out),
+                    <Self as AutodiffBackend>::from_inner(weights),
+                )
+            }
+        }
+    }
+
+    fn packed_attention_backward(
+        q: FloatTensor<Self>,
+        kv: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: PackedSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (gq, gkv) = B::packed_attention_backward(
+            q.into_primitive(),
+            kv.into_primitive(),
+            weights.into_primitive(),
+            grad.into_primitive(),
+            spec,
+        );
+        (
+            <Self as AutodiffBackend>::from_inner(gq),
+            <Self as AutodiffBackend>::from_inner(gkv),
+        )
+    }
+}
+
+/// Packed multi-head attention for training on the CPU (check [`host_training_applies`]):
+/// softmax(q·kᵀ/√dh + bias) with dropout `drop` on the weights, times v.
+/// q: [B, Lq, Cq], kv: [B, Lk, Ckv] (`None`: self-attention, kv is q), bias: broadcastable
+/// to [B, H, Lq, Lk] (a constant: its gradient is not computed) -> [B, Lq, H·dh]
+pub(crate) fn packed_attention(
+    q: Tensor<3>,
+    kv: Option<Tensor<3>>,
+    heads: PackedHeads,
+    bias: Option<Tensor<4>>,
+    drop: Dropout,
+) -> Tensor<3> {
+    let device = q.device();
+    let same = kv.is_none();
+    let kv = kv.unwrap_or_else(|| q.clone());
+    let lk = kv.dims()[1];
+    let bias = bias
+        .map(Tensor::detach)
+        .unwrap_or_else(|| Tensor::zeros([1, 1, 1, lk], &device));
+    let spec = PackedSpec {
+        heads,
+        same,
+        drop: drop.mask(&device),
+    };
+    let (out, _weights) = <Dispatch as PackedAttentionBackend>::packed_attention_with_weights(
+        q.into_dispatch(),
+        kv.into_dispatch(),
+        bias.into_dispatch(),
+        spec,
+    );
+    Tensor::from_dispatch(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::{heads as split_heads, keep_mask, merge};
+    use burn::tensor::activation::softmax;
+
+    fn seq(n: usize, seed: f32) -> Vec<f32> {
+        (0..n)
+            .map(|i| ((i as f32 * 0.731 + seed).sin() * 1.7).clamp(-1.5, 1.5))
+            .collect()
+    }
+
+    fn t<const D: usize>(v: Vec<f32>, s: [usize; D]) -> Tensor<D> {
+        Tensor::from_data(TensorData::new(v, s), &crate::cpu().autodiff())
+    }
+
+    /// The decomposed form with burn's generic ops; `mask` is the scaled dropout mask.
+    fn reference(
+        q: Tensor<3>,
+        kv: Tensor<3>,
+        at: PackedHeads,
+        bias: Tensor<4>,
+        mask: Option<Tensor<4>>,
+    ) -> Tensor<3> {
+        let w = at.heads * at.dh;
+        let qh = split_heads(q.narrow(2, at.q_col, w), at.heads);
+        let kh = split_heads(kv.clone().narrow(2, at.k_col, w), at.heads);
+        let vh = split_heads(kv.narrow(2, at.v_col, w), at.heads);
+        let s = qh
+            .mul_scalar(1.0 / (at.dh as f32).sqrt())
+            .matmul(kh.swap_dims(2, 3))
+            + bias;
+        let mut p = softmax(s, 3);
+        if let Some(m) = mask {
+            p = p * m;
+        }
+        merge(p.matmul(vh))
+    }
+
+    fn values<const D: usize>(x: Tensor<D>) -> Vec<f32> {
+        x.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn assert_close(a: &[f32], b: &[f32], what: &str) {
+        assert_eq!(a.len(), b.len(), "{what}: lengths");
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!(
+                (x - y).abs() <= 2e-5 + 2e-5 * y.abs(),
+                "{what}[{i}]: {x} vs reference {y}"
+            );
+        }
+    }
+
+    /// Output and q/kv gradients of the op and of the reference agree, with key padding, a
+    /// per-head relative bias and (optionally) dropout.
+    fn check(self_attention: bool, keep: Option<f64>) {
+        let (b, lq, lk, heads, dh) = (2, 5, if self_attention { 5 } else { 7 }, 3, 4);
+        let w = heads * dh;
+        let (cq, ckv) = if self_attention {
+            (3 * w, 3 * w)
+        } else {
+            (w, 2 * w)
+        };
+        let at = if self_attention {
+            PackedHeads {
+                q_col: 0,
+                k_col: w,
+                v_col: 2 * w,
+                heads,
+                dh,
+            }
+        } else {
+            PackedHeads {
+                q_col: 0,
+                k_col: 0,
+                v_col: w,
+                heads,
+                dh,
+            }
+        };
+        // Key padding: batch 1 blocks its last two keys; plus a [1, H, Lq, Lk] bias.
+        let mut pad = vec![0f32; b * lk];
+        pad[2 * lk - 1] = f32::NEG_INFINITY;
+        pad[2 * lk - 2] = f32::NEG_INFINITY;
+        let bias =
+            || t(pad.clone(), [b, 1, 1, lk]) + t(seq(heads * lq * lk, 0.4), [1, heads, lq, lk]);
+        let qv = seq(b * lq * cq, 0.1);
+        let kvv = seq(b * lk * ckv, 0.2);
+        let g = t(seq(b * lq * w, 0.3), [b, lq, w]);
+        let drop = keep.map(|keep| DropMask { seed: 99, keep });
+        let run = |own: bool| {
+            let q = t(qv.clone(), [b, lq, cq]).require_grad();
+            let kv = (!self_attention).then(|| t(kvv.clone(), [b, lk, ckv]).require_grad());
+            let out = if own {
+                let spec = PackedSpec {
+                    heads: at,
+                    same: self_attention,
+                    drop,
+                };
+                let kv_in = kv.clone().unwrap_or_else(|| q.clone());
+                let (out, _) = <Dispatch as PackedAttentionBackend>::packed_attention_with_weights(
+                    q.clone().into_dispatch(),
+                    kv_in.into_dispatch(),
+                    bias().into_dispatch(),
+                    spec,
+                );
+                Tensor::<3>::from_dispatch(out)
+            } else {
+                let mask = drop.map(|m| {
+                    t(
+                        keep_mask(m.seed, b * heads * lq * lk, m.keep),
+                        [b, heads, lq, lk],
+                    )
+                });
+                let kv_in = kv.clone().unwrap_or_else(|| q.clone());
+                reference(q.clone(), kv_in, at, bias(), mask)
+            };
+            let grads = (out.clone() * g.clone()).sum().backward();
+            let gq = values(q.grad(&grads).unwrap());
+            let gkv = kv.map(|kv| values(kv.grad(&grads).unwrap()));
+            (values(out), gq, gkv)
+        };
+        let (o1, q1, kv1) = run(true);
+        let (o2, q2, kv2) = run(false);
+        let case = format!("self {self_attention}, keep {keep:?}");
+        assert_close(&o1, &o2, &format!("{case}: output"));
+        assert_close(&q1, &q2, &format!("{case}: dq"));
+        if let (Some(a), Some(r)) = (kv1, kv2) {
+            assert_close(&a, &r, &format!("{case}: dkv"));
+        }
+        // Dropout does something: some weights were dropped.
+        if keep.is_some() {
+            let (o3, _, _) = {
+                let q = t(qv.clone(), [b, lq, cq]);
+                let kv = t(kvv.clone(), [b, lk, ckv]);
+                let kv_in = if self_attention { q.clone() } else { kv };
+                (values(reference(q, kv_in, at, bias(), None)), (), ())
+            };
+            assert!(
+                o3.iter().zip(&o1).any(|(a, b)| (a - b).abs() > 1e-3),
+                "{case}"
+            );
+        }
+    }
+
+    #[test]
+    fn self_attention_matches_the_decomposed_gradients() {
+        check(true, None);
+    }
+
+    #[test]
+    fn cross_attention_matches_the_decomposed_gradients() {
+        check(false, None);
+    }
+
+    #[test]
+    fn dropout_of_the_weights_matches_the_decomposed_gradients() {
+        check(true, Some(0.7));
+        check(false, Some(0.6));
+    }
+
+    /// A query whose keys are all blocked gives 0 and passes no gradient (PyTorch: NaN).
+    #[test]
+    fn fully_blocked_rows_give_zero_and_finite_gradients() {
+        let (b, l, heads, dh) = (1, 3, 2, 2);
+        let w = heads * dh;
+        let at = PackedHeads {
+            q_col: 0,
+            k_col: w,
+            v_col: 2 * w,
+            heads,
+            dh,
+        };
+        let mut bias = vec![0f32; l * l];
+        bias[l..2 * l].fill(f32::NEG_INFINITY); // query 1 sees nothing
+        let q = t(seq(b * l * 3 * w, 0.5), [b, l, 3 * w]).require_grad();
+        let spec = PackedSpec {
+            heads: at,
+            same: true,
+            drop: None,
+        };
+        let (out, _) = <Dispatch as PackedAttentionBackend>::packed_attention_with_weights(
+            q.clone().into_dispatch(),
+            q.clone().into_dispatch(),
+            t(bias, [1, 1, l, l]).into_dispatch(),
+            spec,
+        );
+        let out = Tensor::<3>::from_dispatch(out);
+        let o = values(out.clone());
+        assert!(o[w..2 * w].iter().all(|&x| x == 0.0), "{o:?}");
+        let grads = out.sum().backward();
+        let gq = values(q.grad(&grads).unwrap());
+        assert!(gq.iter().all(|x| x.is_finite()));
+        // Query 1's own q columns get no gradient.
+        assert!(gq[3 * w..3 * w + w].iter().all(|&x| x == 0.0));
+    }
+}
