@@ -158,20 +158,8 @@ pub(crate) fn block_local_attention(
         },
         |(ks, vs, scores), (win, o)| {
             let (bi, wi) = (win / w, win % w);
-            for part in 0..3 {
-                let dst = part * s * d..(part + 1) * s * d;
-                match (wi + part).checked_sub(1).filter(|&src| src < w) {
-                    Some(src) => {
-                        let from = (bi * n + src * s) * d..(bi * n + (src + 1) * s) * d;
-                        ks[dst.clone()].copy_from_slice(&k[from.clone()]);
-                        vs[dst].copy_from_slice(&v[from]);
-                    }
-                    None => {
-                        ks[dst.clone()].fill(pad);
-                        vs[dst].fill(pad);
-                    }
-                }
-            }
+            look_around_rows(&k, [bi, wi, w, s, d], pad, ks);
+            look_around_rows(&v, [bi, wi, w, s, d], pad, vs);
             let qs = &q[win * s * d..(win + 1) * s * d];
             let row = &mask[win * 3 * s..(win + 1) * 3 * s];
             let (qm, km, vm) = (
@@ -192,6 +180,21 @@ pub(crate) fn block_local_attention(
         },
     );
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
+}
+
+/// The `3s` look-around rows of window `wi` of batch `bi` (its own and both neighbouring
+/// windows; rows outside the sequence are `pad`) into `dst`.
+/// x: [B, W·s, d] -> dst: [3s, d]
+fn look_around_rows(x: &[f32], [bi, wi, w, s, d]: [usize; 5], pad: f32, dst: &mut [f32]) {
+    for (part, rows) in dst[..3 * s * d].chunks_exact_mut(s * d).enumerate() {
+        match (wi + part).checked_sub(1).filter(|&src| src < w) {
+            Some(src) => {
+                let from = (bi * w + src) * s * d;
+                rows.copy_from_slice(&x[from..from + s * d]);
+            }
+            None => rows.fill(pad),
+        }
+    }
 }
 
 /// Multi-head attention straight from packed projections, for inference: head `h` of the
@@ -277,30 +280,7 @@ pub(crate) fn local_mha_attention(
     assert_eq!(mask_bias.dims(), [b, 1, w, s, 3 * s], "mask_bias shape");
     let mask = host_values(mask_bias);
     let x = host_values(qkv);
-    // cos/sin for window positions 0..3s, [3s, dh] (both halves use the same frequencies)
-    let (mut cos, mut sin) = (vec![0f32; 3 * s * dh], vec![0f32; 3 * s * dh]);
-    for t in 0..3 * s {
-        for c in 0..dh {
-            let a = t as f32 * inv_freq[c % half.max(1)];
-            cos[t * dh + c] = a.cos();
-            sin[t * dh + c] = a.sin();
-        }
-    }
-    let rotate = |rows: &mut [f32], first_pos: usize| {
-        for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
-            let t = first_pos + r;
-            let (cs, sn) = (&cos[t * dh..(t + 1) * dh], &sin[t * dh..(t + 1) * dh]);
-            let mut rot = [0f32; MAX_LOCAL_HEAD_WIDTH];
-            let rot = &mut rot[..dh];
-            for c in 0..half {
-                rot[c] = -row[half + c];
-                rot[half + c] = row[c];
-            }
-            for c in 0..dh {
-                row[c] = row[c] * cs[c] + rot[c] * sn[c];
-            }
-        }
-    };
+    let rope = RopeTables::new(inv_freq, dh, 3 * s);
     // `ModelBConfig::validate` refuses wider heads, so a user's config cannot reach this.
     assert!(
         dh <= MAX_LOCAL_HEAD_WIDTH,
@@ -321,33 +301,21 @@ pub(crate) fn local_mha_attention(
         |(qs, ks, vs, scores), (task, o)| {
             let (bh, wi) = (task / w, task % w);
             let (bi, hi) = (bh / heads, bh % heads);
-            let col = |which: usize| which * d + hi * dh;
-            let token = |t: usize| (bi * n + t) * c3;
-            for i in 0..s {
-                let src = token(wi * s + i) + col(0);
-                for c in 0..dh {
-                    qs[i * dh + c] = x[src + c] * scale;
-                }
-            }
-            for part in 0..3 {
-                let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
-                for i in 0..s {
-                    let dst = (part * s + i) * dh..(part * s + i + 1) * dh;
-                    match src_win {
-                        Some(sw) => {
-                            let t = token(sw * s + i);
-                            ks[dst.clone()].copy_from_slice(&x[t + col(1)..t + col(1) + dh]);
-                            vs[dst].copy_from_slice(&x[t + col(2)..t + col(2) + dh]);
-                        }
-                        None => {
-                            ks[dst.clone()].fill(pad);
-                            vs[dst].fill(pad);
-                        }
-                    }
-                }
-            }
-            rotate(qs, 2 * s);
-            rotate(ks, 0);
+            let at = LocalMhaTask {
+                b: bi,
+                h: hi,
+                w: wi,
+            };
+            local_mha_rows(
+                &x,
+                at,
+                LocalMhaDims { w, s, heads, d },
+                scale,
+                pad,
+                [qs, ks, vs],
+            );
+            rope.rotate(qs, 2 * s);
+            rope.rotate(ks, 0);
             let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
             let (qm, km, vm) = (
                 Mat::dense(qs, s, dh),
@@ -360,6 +328,128 @@ pub(crate) fn local_mha_attention(
     );
     let out = merge_heads(&per_head, b, heads, n, dh);
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
+}
+
+/// One task of `LocalMHA`: batch, head, window.
+#[derive(Clone, Copy)]
+struct LocalMhaTask {
+    b: usize,
+    h: usize,
+    w: usize,
+}
+
+/// `LocalMHA`'s sizes: windows per sequence, window, heads, model width.
+#[derive(Clone, Copy)]
+struct LocalMhaDims {
+    w: usize,
+    s: usize,
+    heads: usize,
+    d: usize,
+}
+
+/// The rows one `LocalMHA` task reads from the packed qkv `[B, W·s, 3d]`: its `s` queries
+/// times `scale` into `qs` `[s, dh]`, and the keys and values of its `3s` look-around tokens
+/// (`pad` outside the sequence) into `ks`, `vs` `[3s, dh]`; not yet rotated.
+fn local_mha_rows(
+    x: &[f32],
+    at: LocalMhaTask,
+    dims: LocalMhaDims,
+    scale: f32,
+    pad: f32,
+    [qs, ks, vs]: [&mut [f32]; 3],
+) {
+    let LocalMhaDims { w, s, heads, d } = dims;
+    let dh = d / heads;
+    let (n, c3) = (w * s, 3 * d);
+    let col = |which: usize| which * d + at.h * dh;
+    let token = |t: usize| (at.b * n + t) * c3;
+    for i in 0..s {
+        let src = token(at.w * s + i) + col(0);
+        for c in 0..dh {
+            qs[i * dh + c] = x[src + c] * scale;
+        }
+    }
+    for part in 0..3 {
+        let src_win = (at.w + part).checked_sub(1).filter(|&sw| sw < w);
+        for i in 0..s {
+            let dst = (part * s + i) * dh..(part * s + i + 1) * dh;
+            match src_win {
+                Some(sw) => {
+                    let t = token(sw * s + i);
+                    ks[dst.clone()].copy_from_slice(&x[t + col(1)..t + col(1) + dh]);
+                    vs[dst].copy_from_slice(&x[t + col(2)..t + col(2) + dh]);
+                }
+                None => {
+                    ks[dst.clone()].fill(pad);
+                    vs[dst].fill(pad);
+                }
+            }
+        }
+    }
+}
+
+/// Rotary tables of window positions `0..positions`: cos and sin `[positions, dh]` (both halves
+/// of a row use the same frequencies).
+struct RopeTables {
+    cos: Vec<f32>,
+    sin: Vec<f32>,
+    dh: usize,
+}
+
+impl RopeTables {
+    fn new(inv_freq: &[f32], dh: usize, positions: usize) -> Self {
+        let half = dh / 2;
+        let (mut cos, mut sin) = (vec![0f32; positions * dh], vec![0f32; positions * dh]);
+        for t in 0..positions {
+            for c in 0..dh {
+                let a = t as f32 * inv_freq[c % half.max(1)];
+                cos[t * dh + c] = a.cos();
+                sin[t * dh + c] = a.sin();
+            }
+        }
+        Self { cos, sin, dh }
+    }
+
+    /// In place, row r at position `first_pos + r`: x·cos + rotate_half(x)·sin, where
+    /// rotate_half([a | b]) = [−b | a]. rows: [R, dh]
+    fn rotate(&self, rows: &mut [f32], first_pos: usize) {
+        self.apply(rows, first_pos, false);
+    }
+
+    /// The transpose of [`Self::rotate`] (its backward): dy·cos + rotate_halfᵀ(dy·sin), where
+    /// rotate_halfᵀ([c | e]) = [e | −c]. rows: [R, dh]
+    fn rotate_transposed(&self, rows: &mut [f32], first_pos: usize) {
+        self.apply(rows, first_pos, true);
+    }
+
+    fn apply(&self, rows: &mut [f32], first_pos: usize, transposed: bool) {
+        let (dh, half) = (self.dh, self.dh / 2);
+        for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
+            let t = first_pos + r;
+            let (cs, sn) = (
+                &self.cos[t * dh..(t + 1) * dh],
+                &self.sin[t * dh..(t + 1) * dh],
+            );
+            let mut rot = [0f32; MAX_LOCAL_HEAD_WIDTH];
+            let rot = &mut rot[..dh];
+            for c in 0..half {
+                if transposed {
+                    rot[c] = row[half + c] * sn[half + c];
+                    rot[half + c] = -row[c] * sn[c];
+                } else {
+                    rot[c] = -row[half + c];
+                    rot[half + c] = row[c];
+                }
+            }
+            for c in 0..dh {
+                row[c] = if transposed {
+                    row[c] * cs[c] + rot[c]
+                } else {
+                    row[c] * cs[c] + rot[c] * sn[c]
+                };
+            }
+        }
+    }
 }
 
 /// A row-major matrix inside a slice: `rows` rows of `cols` values, row `i` starting at

@@ -16,11 +16,21 @@
 //! dQ = scale · dS K,  dK = scale · dSᵀ Q
 //! ```
 //!
+//! Model A's block-local attention ([`block_local_forward`], [`block_local_backward`]) is the
+//! same per window, over the `3s` look-around keys, with the `masked_fill`-form mask: a blocked
+//! logit is replaced by a constant, so it passes no gradient (dS is zeroed there).
+//!
+//! Model B's `LocalMHA` ([`local_mha_forward`], [`local_mha_backward`]) adds the rotary
+//! embedding: the backward rotates dQ and dK back with the transposed rotation.
+//!
 //! The dropout mask is not stored: both passes regenerate it from its seed
 //! ([`crate::nn::fill_keep_mask`]). Rows without a finite logit have P = 0 (as in the inference
 //! kernels), so they give 0 and pass no gradient, where PyTorch gives NaN.
 
-use super::{Bias, BiasMode, Mat, merge_heads, softmax_row};
+use super::{
+    Bias, BiasMode, LocalMhaDims, LocalMhaTask, Mat, RopeTables, local_mha_rows, look_around_rows,
+    merge_heads, softmax_row,
+};
 use crate::nn::{DropMask, fill_keep_mask};
 use rayon::prelude::*;
 
@@ -293,4 +303,317 @@ fn add_into(dst: &mut [f32], src: &[f32]) {
     for (d, &s) in dst.iter_mut().zip(src) {
         *d += s;
     }
+}
+
+/// Model A's block-local attention, training forward: the output `[b, w·s, d]` and the
+/// softmax weights `[b·w, s, 3s]`. Windows of `s` queries attend to the `3s` keys of their
+/// own and both neighbouring windows (`pad` outside the sequence); `mask` `[b, w, 3s]` replaces
+/// a logit wherever it is non-zero.
+/// q, k, v: [b, w·s, d]
+pub(crate) fn block_local_forward(
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    mask: &[f32],
+    [b, w, s, d]: [usize; 4],
+    pad: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let windows = b * w;
+    assert!(q.len() == windows * s * d && k.len() == q.len() && v.len() == q.len());
+    assert_eq!(mask.len(), windows * 3 * s, "mask");
+    let mut out = vec![0f32; windows * s * d];
+    let mut weights = vec![0f32; windows * s * 3 * s];
+    let scale = 1.0 / (d as f32).sqrt();
+    if s * d > 0 {
+        out.par_chunks_mut(s * d)
+            .zip(weights.par_chunks_mut(s * 3 * s))
+            .enumerate()
+            .for_each_init(
+                || (vec![0f32; 3 * s * d], vec![0f32; 3 * s * d]),
+                |(ks, vs), (win, (o, p))| {
+                    let (bi, wi) = (win / w, win % w);
+                    look_around_rows(k, [bi, wi, w, s, d], pad, ks);
+                    look_around_rows(v, [bi, wi, w, s, d], pad, vs);
+                    let qm = Mat::dense(&q[win * s * d..(win + 1) * s * d], s, d);
+                    matmul_into(p, qm, false, Mat::dense(ks, 3 * s, d), true, scale);
+                    let row = &mask[win * 3 * s..(win + 1) * 3 * s];
+                    for i in 0..s {
+                        softmax_row(
+                            &mut p[i * 3 * s..(i + 1) * 3 * s],
+                            Some(row),
+                            BiasMode::Replace,
+                        );
+                    }
+                    matmul_into(
+                        o,
+                        Mat::dense(p, s, 3 * s),
+                        false,
+                        Mat::dense(vs, 3 * s, d),
+                        false,
+                        1.0,
+                    );
+                },
+            );
+    }
+    (out, weights)
+}
+
+/// Model A's block-local attention, training backward: the gradients of q, k and v
+/// `[b, w·s, d]` given the forward's weights and the output gradient `[b, w·s, d]`. The
+/// look-around gradients of each window are summed back into the three windows they came
+/// from (the `pad` rows are constants).
+pub(crate) fn block_local_backward(
+    q: &[f32],
+    k: &[f32],
+    v: &[f32],
+    mask: &[f32],
+    weights: &[f32],
+    grad: &[f32],
+    [b, w, s, d]: [usize; 4],
+    pad: f32,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let windows = b * w;
+    let (rows, la) = (s * d, 3 * s * d);
+    assert!(grad.len() == windows * rows && weights.len() == windows * s * 3 * s);
+    let scale = 1.0 / (d as f32).sqrt();
+    let mut gq = vec![0f32; windows * rows];
+    // Per window: the gradients of its look-around keys and values, [3s, d] each.
+    let mut gk_la = vec![0f32; windows * la];
+    let mut gv_la = vec![0f32; windows * la];
+    if rows > 0 {
+        gq.par_chunks_mut(rows)
+            .zip(gk_la.par_chunks_mut(la))
+            .zip(gv_la.par_chunks_mut(la))
+            .enumerate()
+            .for_each_init(
+                || (vec![0f32; la], vec![0f32; la], vec![0f32; s * 3 * s]),
+                |(ks, vs, ds), (win, ((dq, dk), dv))| {
+                    let (bi, wi) = (win / w, win % w);
+                    look_around_rows(k, [bi, wi, w, s, d], pad, ks);
+                    look_around_rows(v, [bi, wi, w, s, d], pad, vs);
+                    let p = &weights[win * s * 3 * s..(win + 1) * s * 3 * s];
+                    let go = Mat::dense(&grad[win * rows..(win + 1) * rows], s, d);
+                    let (km, vm) = (Mat::dense(ks, 3 * s, d), Mat::dense(vs, 3 * s, d));
+                    matmul_into(dv, Mat::dense(p, s, 3 * s), true, go, false, 1.0);
+                    matmul_into(ds, go, false, vm, true, 1.0);
+                    let row = &mask[win * 3 * s..(win + 1) * 3 * s];
+                    for (drow, prow) in ds.chunks_exact_mut(3 * s).zip(p.chunks_exact(3 * s)) {
+                        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
+                        for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(row) {
+                            // A replaced logit is a constant: no gradient reaches q·kᵀ.
+                            *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
+                        }
+                    }
+                    let dsm = Mat::dense(ds, s, 3 * s);
+                    let qm = Mat::dense(&q[win * rows..(win + 1) * rows], s, d);
+                    matmul_into(dq, dsm, false, km, false, scale);
+                    matmul_into(dk, dsm, true, qm, false, scale);
+                },
+            );
+    }
+    // Source window `src` is part `p` of window `src + 1 - p`.
+    let gather = |la_grads: &[f32]| {
+        let mut g = vec![0f32; windows * rows];
+        if rows > 0 {
+            g.par_chunks_mut(rows).enumerate().for_each(|(win, dst)| {
+                let (bi, src) = (win / w, win % w);
+                for part in 0..3 {
+                    let Some(wi) = (src + 1).checked_sub(part).filter(|&wi| wi < w) else {
+                        continue;
+                    };
+                    let from = (bi * w + wi) * la + part * rows;
+                    add_into(dst, &la_grads[from..from + rows]);
+                }
+            });
+        }
+        g
+    };
+    let (gk, gv) = (gather(&gk_la), gather(&gv_la));
+    (gq, gk, gv)
+}
+
+/// Model B's `LocalMHA` (see [`super::local_mha_attention`]), training forward: the output
+/// `[b, w·s, d]` and the softmax weights `[b·heads·w, s, 3s]`.
+/// qkv: [b, w·s, 3d], mask: [b, 1, w, s, 3s] (replaces a logit wherever non-zero),
+/// inv_freq: [dh/2]
+pub(crate) fn local_mha_forward(
+    qkv: &[f32],
+    mask: &[f32],
+    [b, w, s, d]: [usize; 4],
+    heads: usize,
+    inv_freq: &[f32],
+    pad: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let dh = d / heads;
+    let n = w * s;
+    assert!(
+        dh <= super::MAX_LOCAL_HEAD_WIDTH && 2 * inv_freq.len() == dh,
+        "head width {dh}"
+    );
+    assert!(
+        qkv.len() == b * n * 3 * d && mask.len() == b * w * s * 3 * s,
+        "LocalMHA shapes"
+    );
+    let rope = RopeTables::new(inv_freq, dh, 3 * s);
+    let dims = LocalMhaDims { w, s, heads, d };
+    let scale = 1.0 / (dh as f32).sqrt();
+    let tasks = b * heads * w;
+    let mut per_head = vec![0f32; tasks * s * dh];
+    let mut weights = vec![0f32; tasks * s * 3 * s];
+    if s * dh > 0 {
+        per_head
+            .par_chunks_mut(s * dh)
+            .zip(weights.par_chunks_mut(s * 3 * s))
+            .enumerate()
+            .for_each_init(
+                || {
+                    (
+                        vec![0f32; s * dh],
+                        vec![0f32; 3 * s * dh],
+                        vec![0f32; 3 * s * dh],
+                    )
+                },
+                |(qs, ks, vs), (task, (o, p))| {
+                    let (bh, wi) = (task / w, task % w);
+                    let (bi, hi) = (bh / heads, bh % heads);
+                    let at = LocalMhaTask {
+                        b: bi,
+                        h: hi,
+                        w: wi,
+                    };
+                    local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
+                    rope.rotate(qs, 2 * s);
+                    rope.rotate(ks, 0);
+                    let (km, vm) = (Mat::dense(ks, 3 * s, dh), Mat::dense(vs, 3 * s, dh));
+                    matmul_into(p, Mat::dense(qs, s, dh), false, km, true, 1.0);
+                    let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
+                    for (i, prow) in p.chunks_exact_mut(3 * s).enumerate() {
+                        let row = &rows[i * 3 * s..(i + 1) * 3 * s];
+                        softmax_row(prow, Some(row), BiasMode::Replace);
+                    }
+                    matmul_into(o, Mat::dense(p, s, 3 * s), false, vm, false, 1.0);
+                },
+            );
+    }
+    (merge_heads(&per_head, b, heads, n, dh), weights)
+}
+
+/// Model B's `LocalMHA`, training backward: the gradient of the packed qkv `[b, w·s, 3d]`
+/// given the forward's weights and the output gradient `[b, w·s, d]`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn local_mha_backward(
+    qkv: &[f32],
+    mask: &[f32],
+    weights: &[f32],
+    grad: &[f32],
+    [b, w, s, d]: [usize; 4],
+    heads: usize,
+    inv_freq: &[f32],
+    pad: f32,
+) -> Vec<f32> {
+    let dh = d / heads;
+    let n = w * s;
+    let tasks = b * heads * w;
+    assert!(
+        dh <= super::MAX_LOCAL_HEAD_WIDTH && 2 * inv_freq.len() == dh,
+        "head width {dh}"
+    );
+    assert!(
+        weights.len() == tasks * s * 3 * s && grad.len() == b * n * d,
+        "LocalMHA shapes"
+    );
+    let rope = RopeTables::new(inv_freq, dh, 3 * s);
+    let dims = LocalMhaDims { w, s, heads, d };
+    let scale = 1.0 / (dh as f32).sqrt();
+    let (rows, la) = (s * dh, 3 * s * dh);
+    // Per task: dq [s, dh] and the look-around dk, dv [3s, dh].
+    let mut gq = vec![0f32; tasks * rows];
+    let mut gk_la = vec![0f32; tasks * la];
+    let mut gv_la = vec![0f32; tasks * la];
+    if rows > 0 {
+        gq.par_chunks_mut(rows)
+            .zip(gk_la.par_chunks_mut(la))
+            .zip(gv_la.par_chunks_mut(la))
+            .enumerate()
+            .for_each_init(
+                || {
+                    (
+                        vec![0f32; rows],
+                        vec![0f32; la],
+                        vec![0f32; la],
+                        vec![0f32; s * 3 * s],
+                    )
+                },
+                |(qs, ks, vs, ds), (task, ((dq, dk), dv))| {
+                    let (bh, wi) = (task / w, task % w);
+                    let (bi, hi) = (bh / heads, bh % heads);
+                    let at = LocalMhaTask {
+                        b: bi,
+                        h: hi,
+                        w: wi,
+                    };
+                    local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
+                    rope.rotate(qs, 2 * s);
+                    rope.rotate(ks, 0);
+                    let p = &weights[task * s * 3 * s..(task + 1) * s * 3 * s];
+                    let go = Mat::strided(grad, (bi * n + wi * s) * d + hi * dh, d, s, dh);
+                    let (km, vm) = (Mat::dense(ks, 3 * s, dh), Mat::dense(vs, 3 * s, dh));
+                    matmul_into(dv, Mat::dense(p, s, 3 * s), true, go, false, 1.0);
+                    matmul_into(ds, go, false, vm, true, 1.0);
+                    let masks = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
+                    for ((drow, prow), mrow) in ds
+                        .chunks_exact_mut(3 * s)
+                        .zip(p.chunks_exact(3 * s))
+                        .zip(masks.chunks_exact(3 * s))
+                    {
+                        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
+                        for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(mrow) {
+                            // A replaced logit is a constant: no gradient reaches q·kᵀ.
+                            *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
+                        }
+                    }
+                    let dsm = Mat::dense(ds, s, 3 * s);
+                    matmul_into(dq, dsm, false, km, false, 1.0);
+                    matmul_into(dk, dsm, true, Mat::dense(qs, s, dh), false, 1.0);
+                    // Back through the rotations; the queries were scaled before theirs.
+                    rope.rotate_transposed(dq, 2 * s);
+                    for x in dq.iter_mut() {
+                        *x *= scale;
+                    }
+                    rope.rotate_transposed(dk, 0);
+                },
+            );
+    }
+    // Assemble [b, n, 3d] by windows of tokens: queries from their own task, keys and values
+    // summed over the three tasks whose look-around holds them (part p of window src + 1 - p).
+    let c3 = 3 * d;
+    let mut out = vec![0f32; b * n * c3];
+    if s * c3 > 0 {
+        out.par_chunks_mut(s * c3)
+            .enumerate()
+            .for_each(|(win, dst)| {
+                let (bi, src) = (win / w, win % w);
+                for hi in 0..heads {
+                    let task = |wi: usize| (bi * heads + hi) * w + wi;
+                    let q_rows = &gq[task(src) * rows..(task(src) + 1) * rows];
+                    for i in 0..s {
+                        let at = i * c3 + hi * dh;
+                        add_into(&mut dst[at..at + dh], &q_rows[i * dh..(i + 1) * dh]);
+                    }
+                    for part in 0..3 {
+                        let Some(wi) = (src + 1).checked_sub(part).filter(|&wi| wi < w) else {
+                            continue;
+                        };
+                        let from = task(wi) * la + part * rows;
+                        for i in 0..s {
+                            let (k_at, v_at) = (i * c3 + d + hi * dh, i * c3 + 2 * d + hi * dh);
+                            let r = from + i * dh..from + (i + 1) * dh;
+                            add_into(&mut dst[k_at..k_at + dh], &gk_la[r.clone()]);
+                            add_into(&mut dst[v_at..v_at + dh], &gv_la[r]);
+                        }
+                    }
+                }
+            });
+    }
+    out
 }

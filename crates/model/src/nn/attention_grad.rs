@@ -1,9 +1,10 @@
-//! Packed multi-head attention as one differentiable op on the CPU (a burn backend extension
-//! with a written-out backward pass; the kernels are [`crate::host_attention::train`]).
+//! Attention as one differentiable op on the CPU (burn backend extensions with written-out
+//! backward passes; the kernels are [`crate::host_attention::train`]): the packed multi-head
+//! attention of [`super::PackedAttn`], model A's block-local attention
+//! ([`super::BlockLocalAttn`]) and model B's rotary `LocalMHA` ([`super::LocalMha`]).
 //!
-//! Used by [`super::PackedAttn`] for f32 autodiff tensors on the CPU
-//! ([`host_training_applies`]); other devices, and the reference in tests
-//! ([`with_generic_autodiff`]), keep burn's decomposed ops.
+//! Used for f32 autodiff tensors on the CPU ([`host_training_applies`]); other devices, and
+//! the reference in tests ([`with_generic_autodiff`]), keep burn's decomposed ops.
 
 use crate::host_attention::Bias;
 use crate::host_attention::train::{self, PackedHeads, PackedShapes};
@@ -18,9 +19,14 @@ use burn::backend::{
 };
 use burn::tensor::{DType, Tensor, TensorData};
 use std::cell::Cell;
+use std::sync::Arc;
 
 thread_local! {
     static GENERIC: Cell<bool> = const { Cell::new(false) };
+    /// Backward passes of this module's nodes run on this thread (tests check that the op,
+    /// not the decomposed form, ran).
+    #[cfg(test)]
+    static BACKWARDS: Cell<usize> = const { Cell::new(0) };
 }
 
 /// Runs `f` with burn's generic autodiff ops instead of this crate's training kernels on the
@@ -173,6 +179,8 @@ impl<B: Backend + PackedAttentionBackend> Backward<B, 2> for PackedAttentionNode
     type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, PackedSpec);
 
     fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        #[cfg(test)]
+        BACKWARDS.with(|n| n.set(n.get() + 1));
         let [q_node, kv_node] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (q, kv, weights, spec) = ops.state;
@@ -270,6 +278,392 @@ pub(crate) fn packed_attention(
         q.into_dispatch(),
         kv.into_dispatch(),
         bias.into_dispatch(),
+        spec,
+    );
+    Tensor::from_dispatch(out)
+}
+
+/// Model A's block-local attention: windows of `window` queries, `pad` for the look-around
+/// rows outside the sequence.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BlockLocalSpec {
+    pub(crate) window: usize,
+    pub(crate) pad: f32,
+}
+
+/// The block-local op: forward (output and the softmax weights) and backward.
+#[backend_extension(Flex, Autodiff)]
+pub(crate) trait BlockLocalAttentionBackend: Backend {
+    /// q, k, v: [B, N, D] (N a multiple of the window s), mask: [B, N/s, 1, 3s] ->
+    /// (out [B, N, D], weights [B·N/s, s, 3s])
+    fn block_local_with_weights(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+
+    /// (dq, dk, dv), each [B, N, D].
+    fn block_local_backward(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>);
+}
+
+/// [B, W, s, D] of a [B, N, D] tensor and the window.
+fn windows(q: &FloatTensor<Flex>, s: usize) -> [usize; 4] {
+    let [b, n, d] = shape3(q);
+    assert!(
+        s > 0 && n % s == 0,
+        "tokens {n} not a multiple of the window {s}"
+    );
+    [b, n / s, s, d]
+}
+
+impl BlockLocalAttentionBackend for Flex {
+    fn block_local_with_weights(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (q, k, v, mask) = (
+            contiguous(q),
+            contiguous(k),
+            contiguous(v),
+            contiguous(mask),
+        );
+        let dims = windows(&q, spec.window);
+        let [b, w, s, d] = dims;
+        let (out, weights) = train::block_local_forward(
+            values(&q),
+            values(&k),
+            values(&v),
+            values(&mask),
+            dims,
+            spec.pad,
+        );
+        (
+            tensor(out, vec![b, w * s, d]),
+            tensor(weights, vec![b * w, s, 3 * s]),
+        )
+    }
+
+    fn block_local_backward(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let (q, k, v, mask) = (
+            contiguous(q),
+            contiguous(k),
+            contiguous(v),
+            contiguous(mask),
+        );
+        let (weights, grad) = (contiguous(weights), contiguous(grad));
+        let dims = windows(&q, spec.window);
+        let (gq, gk, gv) = train::block_local_backward(
+            values(&q),
+            values(&k),
+            values(&v),
+            values(&mask),
+            values(&weights),
+            values(&grad),
+            dims,
+            spec.pad,
+        );
+        let shape = shape3(&q).to_vec();
+        (
+            tensor(gq, shape.clone()),
+            tensor(gk, shape.clone()),
+            tensor(gv, shape),
+        )
+    }
+}
+
+/// The block-local node: its backward runs the inner backend's written-out backward.
+#[derive(Debug)]
+struct BlockLocalNode;
+
+impl<B: Backend + BlockLocalAttentionBackend> Backward<B, 3> for BlockLocalNode {
+    /// q, k, v, the mask, the softmax weights, the spec.
+    type State = ([FloatTensor<B>; 5], BlockLocalSpec);
+
+    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
+        #[cfg(test)]
+        BACKWARDS.with(|n| n.set(n.get() + 1));
+        let grad = grads.consume::<B>(&ops.node);
+        let ([q, k, v, mask, weights], spec) = ops.state;
+        let (gq, gk, gv) = B::block_local_backward(q, k, v, mask, weights, grad, spec);
+        for (node, g) in ops.parents.into_iter().zip([gq, gk, gv]) {
+            if let Some(node) = node {
+                grads.register::<B>(node.id, g);
+            }
+        }
+    }
+}
+
+impl<B: Backend + BlockLocalAttentionBackend, C: CheckpointStrategy> BlockLocalAttentionBackend
+    for Autodiff<B, C>
+{
+    fn block_local_with_weights(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let nodes = [q.node(), k.node(), v.node()];
+        let (q, k, v) = (q.into_primitive(), k.into_primitive(), v.into_primitive());
+        let mask = mask.into_primitive();
+        match BlockLocalNode
+            .prepare::<C>(nodes)
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let (out, weights) = B::block_local_with_weights(
+                    q.clone(),
+                    k.clone(),
+                    v.clone(),
+                    mask.clone(),
+                    spec,
+                );
+                let out = prep.finish(([q, k, v, mask, weights.clone()], spec), out);
+                (out, <Self as AutodiffBackend>::from_inner(weights))
+            }
+            OpsKind::UnTracked(prep) => {
+                let (out, weights) = B::block_local_with_weights(q, k, v, mask, spec);
+                (
+                    prep.finish(out),
+                    <Self as AutodiffBackend>::from_inner(weights),
+                )
+            }
+        }
+    }
+
+    fn block_local_backward(
+        q: FloatTensor<Self>,
+        k: FloatTensor<Self>,
+        v: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: BlockLocalSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+        let (gq, gk, gv) = B::block_local_backward(
+            q.into_primitive(),
+            k.into_primitive(),
+            v.into_primitive(),
+            mask.into_primitive(),
+            weights.into_primitive(),
+            grad.into_primitive(),
+            spec,
+        );
+        (
+            <Self as AutodiffBackend>::from_inner(gq),
+            <Self as AutodiffBackend>::from_inner(gk),
+            <Self as AutodiffBackend>::from_inner(gv),
+        )
+    }
+}
+
+/// Model A's block-local attention for training on the CPU (check
+/// [`host_training_applies`]); the semantics of [`crate::host_attention::block_local_attention`].
+/// q, k, v: [B, N, D] (N a multiple of `window`), mask_bias: [B, N/window, 1, 3·window]
+/// (a constant) -> [B, N, D]
+pub(crate) fn block_local_attention(
+    q: Tensor<3>,
+    k: Tensor<3>,
+    v: Tensor<3>,
+    mask_bias: Tensor<4>,
+    spec: BlockLocalSpec,
+) -> Tensor<3> {
+    let (out, _weights) = <Dispatch as BlockLocalAttentionBackend>::block_local_with_weights(
+        q.into_dispatch(),
+        k.into_dispatch(),
+        v.into_dispatch(),
+        mask_bias.detach().into_dispatch(),
+        spec,
+    );
+    Tensor::from_dispatch(out)
+}
+
+/// Model B's `LocalMHA`: heads, window, the look-around `pad`, the rotary frequencies.
+#[derive(Clone, Debug)]
+pub(crate) struct LocalMhaSpec {
+    pub(crate) heads: usize,
+    pub(crate) window: usize,
+    pub(crate) pad: f32,
+    pub(crate) inv_freq: Arc<[f32]>,
+}
+
+/// The `LocalMHA` op: forward (output and the softmax weights) and backward.
+#[backend_extension(Flex, Autodiff)]
+pub(crate) trait LocalMhaBackend: Backend {
+    /// qkv: [B, N, 3D] (N a multiple of the window s), mask: [B, 1, N/s, s, 3s] ->
+    /// (out [B, N, D], weights [B·H·N/s, s, 3s])
+    fn local_mha_with_weights(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+
+    /// dqkv: [B, N, 3D].
+    fn local_mha_backward(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> FloatTensor<Self>;
+}
+
+/// [B, W, s, D] of a packed [B, N, 3D] tensor and the window.
+fn qkv_windows(qkv: &FloatTensor<Flex>, s: usize) -> [usize; 4] {
+    let [b, n, c3] = shape3(qkv);
+    assert!(
+        s > 0 && n % s == 0 && c3 % 3 == 0,
+        "qkv [{b}, {n}, {c3}], window {s}"
+    );
+    [b, n / s, s, c3 / 3]
+}
+
+impl LocalMhaBackend for Flex {
+    fn local_mha_with_weights(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (qkv, mask) = (contiguous(qkv), contiguous(mask));
+        let dims = qkv_windows(&qkv, spec.window);
+        let [b, w, s, d] = dims;
+        let (out, weights) = train::local_mha_forward(
+            values(&qkv),
+            values(&mask),
+            dims,
+            spec.heads,
+            &spec.inv_freq,
+            spec.pad,
+        );
+        (
+            tensor(out, vec![b, w * s, d]),
+            tensor(weights, vec![b * spec.heads * w, s, 3 * s]),
+        )
+    }
+
+    fn local_mha_backward(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> FloatTensor<Self> {
+        let (qkv, mask) = (contiguous(qkv), contiguous(mask));
+        let (weights, grad) = (contiguous(weights), contiguous(grad));
+        let dims = qkv_windows(&qkv, spec.window);
+        let g = train::local_mha_backward(
+            values(&qkv),
+            values(&mask),
+            values(&weights),
+            values(&grad),
+            dims,
+            spec.heads,
+            &spec.inv_freq,
+            spec.pad,
+        );
+        tensor(g, shape3(&qkv).to_vec())
+    }
+}
+
+/// The `LocalMHA` node: its backward runs the inner backend's written-out backward.
+#[derive(Debug)]
+struct LocalMhaNode;
+
+impl<B: Backend + LocalMhaBackend> Backward<B, 1> for LocalMhaNode {
+    /// qkv, the mask, the softmax weights, the spec.
+    type State = ([FloatTensor<B>; 3], LocalMhaSpec);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        #[cfg(test)]
+        BACKWARDS.with(|n| n.set(n.get() + 1));
+        let grad = grads.consume::<B>(&ops.node);
+        let ([qkv, mask, weights], spec) = ops.state;
+        let [node] = ops.parents;
+        if let Some(node) = node {
+            grads.register::<B>(
+                node.id,
+                B::local_mha_backward(qkv, mask, weights, grad, spec),
+            );
+        }
+    }
+}
+
+impl<B: Backend + LocalMhaBackend, C: CheckpointStrategy> LocalMhaBackend for Autodiff<B, C> {
+    fn local_mha_with_weights(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let nodes = [qkv.node()];
+        let (qkv, mask) = (qkv.into_primitive(), mask.into_primitive());
+        match LocalMhaNode.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let (out, weights) =
+                    B::local_mha_with_weights(qkv.clone(), mask.clone(), spec.clone());
+                let out = prep.finish(([qkv, mask, weights.clone()], spec), out);
+                (out, <Self as AutodiffBackend>::from_inner(weights))
+            }
+            OpsKind::UnTracked(prep) => {
+                let (out, weights) = B::local_mha_with_weights(qkv, mask, spec);
+                (
+                    prep.finish(out),
+                    <Self as AutodiffBackend>::from_inner(weights),
+                )
+            }
+        }
+    }
+
+    fn local_mha_backward(
+        qkv: FloatTensor<Self>,
+        mask: FloatTensor<Self>,
+        weights: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        spec: LocalMhaSpec,
+    ) -> FloatTensor<Self> {
+        <Self as AutodiffBackend>::from_inner(B::local_mha_backward(
+            qkv.into_primitive(),
+            mask.into_primitive(),
+            weights.into_primitive(),
+            grad.into_primitive(),
+            spec,
+        ))
+    }
+}
+
+/// Model B's `LocalMHA` attention for training on the CPU (check [`host_training_applies`]);
+/// the semantics of [`crate::host_attention::local_mha_attention`].
+/// qkv: [B, N, 3D] (N a multiple of the window), mask_bias: [B, 1, N/s, s, 3s] (a constant)
+/// -> [B, N, D]
+pub(crate) fn local_mha_attention(
+    qkv: Tensor<3>,
+    mask_bias: Tensor<5>,
+    spec: LocalMhaSpec,
+) -> Tensor<3> {
+    let (out, _weights) = <Dispatch as LocalMhaBackend>::local_mha_with_weights(
+        qkv.into_dispatch(),
+        mask_bias.detach().into_dispatch(),
         spec,
     );
     Tensor::from_dispatch(out)
@@ -392,7 +786,9 @@ mod tests {
                 let kv_in = kv.clone().unwrap_or_else(|| q.clone());
                 reference(q.clone(), kv_in, at, bias(), mask)
             };
+            let before = BACKWARDS.with(Cell::get);
             let grads = (out.clone() * g.clone()).sum().backward();
+            assert_eq!(BACKWARDS.with(Cell::get) - before, usize::from(own));
             let gq = values(q.grad(&grads).unwrap());
             let gkv = kv.map(|kv| values(kv.grad(&grads).unwrap()));
             (values(out), gq, gkv)
@@ -470,5 +866,86 @@ mod tests {
         assert!(gq.iter().all(|x| x.is_finite()));
         // Query 1's own q columns get no gradient.
         assert!(gq[3 * w..3 * w + w].iter().all(|&x| x == 0.0));
+    }
+
+    /// Model A's block-local attention: the op and the decomposed form (look-around `cat`s,
+    /// `masked_fill` mask) agree in output and in the gradients of the input and of the three
+    /// projections, with padded tokens, a length that is not a multiple of the window, and a
+    /// window whose keys are all blocked (its queries attend uniformly, in both).
+    #[test]
+    fn block_local_attention_matches_the_decomposed_gradients() {
+        use crate::masks::block_local_mask;
+        use crate::nn::BlockLocalAttn;
+        let device = crate::cpu().autodiff();
+        let (b, n, d, window) = (2, 11, 8, 4);
+        let attn = BlockLocalAttn::new(d, window, &device);
+        // Batch 1: only tokens 0..2 are real, so its last window sees no real key at all.
+        let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < 2).collect();
+        let mask = block_local_mask(&valid, b, n, window, &device);
+        let g = t(seq(b * n * d, 0.9), [b, n, d]);
+        let run = |generic: bool| {
+            let x = t(seq(b * n * d, 0.3), [b, n, d]).require_grad();
+            let forward = || attn.forward(x.clone(), &mask);
+            let out = if generic {
+                with_generic_autodiff(forward)
+            } else {
+                forward()
+            };
+            let grads = (out.clone() * g.clone()).sum().backward();
+            let mut all = vec![values(out), values(x.grad(&grads).unwrap())];
+            for lin in [&attn.to_q, &attn.to_k, &attn.to_v] {
+                all.push(values(lin.w.val().grad(&grads).unwrap()));
+                all.push(values(lin.b.as_ref().unwrap().val().grad(&grads).unwrap()));
+            }
+            all
+        };
+        let (own, reference) = (run(false), run(true));
+        let names = ["output", "dx", "dWq", "dbq", "dWk", "dbk", "dWv", "dbv"];
+        for ((a, r), name) in own.iter().zip(&reference).zip(names) {
+            assert_close(a, r, name);
+        }
+        assert!(own[1].iter().any(|&x| x != 0.0));
+    }
+
+    /// Model B's rotary `LocalMHA`: the op and the decomposed form agree in output and in the
+    /// gradients of the input, the norm and both projections, with padded tokens and a length
+    /// that is not a multiple of the window.
+    #[test]
+    fn local_mha_matches_the_decomposed_gradients() {
+        use crate::masks::exact_local_mask;
+        use crate::nn::LocalMha;
+        let device = crate::cpu().autodiff();
+        let (b, n, d, heads, window) = (2, 11, 16, 2, 4);
+        let attn = LocalMha::new(d, heads, window, &device);
+        let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < 6).collect();
+        let mask = exact_local_mask(&valid, b, n, window, &device);
+        let g = t(seq(b * n * d, 0.8), [b, n, d]);
+        let run = |generic: bool| {
+            let x = t(seq(b * n * d, 0.2), [b, n, d]).require_grad();
+            let forward = || attn.forward(x.clone(), &mask);
+            let out = if generic {
+                with_generic_autodiff(forward)
+            } else {
+                forward()
+            };
+            let before = BACKWARDS.with(Cell::get);
+            let grads = (out.clone() * g.clone()).sum().backward();
+            assert_eq!(BACKWARDS.with(Cell::get) - before, usize::from(!generic));
+            vec![
+                values(out),
+                values(x.grad(&grads).unwrap()),
+                values(attn.to_qkv.w.val().grad(&grads).unwrap()),
+                values(attn.to_out.w.val().grad(&grads).unwrap()),
+                values(attn.norm.g.val().grad(&grads).unwrap()),
+            ]
+        };
+        let (own, reference) = (run(false), run(true));
+        for ((a, r), name) in own
+            .iter()
+            .zip(&reference)
+            .zip(["output", "dx", "dWqkv", "dWout", "dγ"])
+        {
+            assert_close(a, r, name);
+        }
     }
 }

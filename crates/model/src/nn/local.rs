@@ -1,6 +1,9 @@
 //! Local attention: model A's block-local attention and model B's rotary `LocalMHA`.
 
-use super::{Dropout, Kernel, LayerNorm, Linear, from_host, heads, kernel_for, merge};
+use super::{
+    BlockLocalSpec, Dropout, Kernel, LayerNorm, Linear, LocalMhaSpec, from_host, heads,
+    host_training_applies, kernel_for, merge,
+};
 use crate::masks::LocalMask;
 use crate::weights::{Named, ParamVisitor, join};
 use burn::module::Module;
@@ -63,6 +66,23 @@ impl BlockLocalAttn {
         let xp = pad_tokens(x, s);
         let np = xp.dims()[1];
         let w = np / s;
+        if host_training_applies(&xp) {
+            let out = super::attention_grad::block_local_attention(
+                self.to_q.forward(xp.clone()),
+                self.to_k.forward(xp.clone()),
+                self.to_v.forward(xp),
+                mask.bias.clone(),
+                BlockLocalSpec {
+                    window: s,
+                    pad: -1.0,
+                },
+            );
+            return if np == n {
+                out
+            } else {
+                out.slice([0..b, 0..n, 0..d])
+            };
+        }
         if kernel_for(&xp, Dropout::default(), false) == Kernel::Host {
             let out = crate::host_attention::block_local_attention(
                 self.to_q.forward(xp.clone()),
@@ -170,6 +190,22 @@ impl LocalMha {
         let xp = pad_tokens(self.norm.forward(x), s);
         let np = xp.dims()[1];
         let w = np / s;
+        if host_training_applies(&xp) {
+            let spec = LocalMhaSpec {
+                heads: h,
+                window: s,
+                pad: -1.0,
+                inv_freq: self.inv_freq.as_slice().into(),
+            };
+            let qkv = self.to_qkv.forward(xp);
+            let out = super::attention_grad::local_mha_attention(qkv, mask.bias.clone(), spec);
+            let out = if np == n {
+                out
+            } else {
+                out.slice([0..b, 0..n, 0..d])
+            };
+            return self.to_out.forward(out);
+        }
         if kernel_for(&xp, Dropout::default(), false) == Kernel::Host {
             let out = crate::host_attention::local_mha_attention(
                 self.to_qkv.forward(xp),

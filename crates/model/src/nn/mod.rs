@@ -18,8 +18,8 @@ mod post_norm;
 mod tensors;
 
 pub(crate) use attention::*;
-pub(crate) use attention_grad::*;
 pub use attention_grad::with_generic_autodiff;
+pub(crate) use attention_grad::*;
 pub(crate) use cross::*;
 pub(crate) use dropout::*;
 pub(crate) use ffn::*;
