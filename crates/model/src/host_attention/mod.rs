@@ -541,7 +541,7 @@ fn head<'a>(
         );
     }
     for i in 0..lq {
-        softmax_row(&mut scores[i * lk..(i + 1) * lk], bias_row(i), mode);
+        softmax_row::<false>(&mut scores[i * lk..(i + 1) * lk], bias_row(i), mode);
     }
     // SAFETY: as above.
     unsafe {
@@ -582,43 +582,54 @@ enum BiasMode {
 
 /// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0; a NaN logit
 /// (skipped by the max reduction) turns into NaN in `exp` and so makes the whole row NaN.
-fn softmax_row(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+/// `EXACT`: libm's `expf` (the training kernels: the polynomial's ~2 ulp bias, harmless at
+/// inference, put a LayerNorm gradient norm of the `b-grads` fixture at 1.1e-4 against a 1e-4
+/// tolerance; with `expf`, 2.9e-5, as torch's own float32 error) instead of the polynomial.
+fn softmax_row<const EXACT: bool>(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f") {
             // SAFETY: the CPU supports the enabled features (checked just above).
-            return unsafe { softmax_row_avx512(row, bias, mode) };
+            return unsafe { softmax_row_avx512::<EXACT>(row, bias, mode) };
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: as above.
-            return unsafe { softmax_row_avx2(row, bias, mode) };
+            return unsafe { softmax_row_avx2::<EXACT>(row, bias, mode) };
         }
     }
-    softmax_row_portable(row, bias, mode);
+    softmax_row_portable::<EXACT>(row, bias, mode);
 }
 
 /// # Safety
 /// The CPU must support AVX-512F, AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn softmax_row_avx512(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
-    softmax_row_portable(row, bias, mode)
+unsafe fn softmax_row_avx512<const EXACT: bool>(
+    row: &mut [f32],
+    bias: Option<&[f32]>,
+    mode: BiasMode,
+) {
+    softmax_row_portable::<EXACT>(row, bias, mode)
 }
 
 /// # Safety
 /// The CPU must support AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn softmax_row_avx2(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
-    softmax_row_portable(row, bias, mode)
+unsafe fn softmax_row_avx2<const EXACT: bool>(
+    row: &mut [f32],
+    bias: Option<&[f32]>,
+    mode: BiasMode,
+) {
+    softmax_row_portable::<EXACT>(row, bias, mode)
 }
 
 /// The softmax body, inlined into each target-feature wrapper so it is vectorised for it.
 /// Reductions run over [`LANES`] independent accumulators: float max/sum folds are not
 /// reassociated by the compiler, so a plain fold would stay scalar.
 #[inline(always)]
-fn softmax_row_portable(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
+fn softmax_row_portable<const EXACT: bool>(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
     match (bias, mode) {
         (Some(b), BiasMode::Add) => {
             for (s, &x) in row.iter_mut().zip(b) {
@@ -649,7 +660,11 @@ fn softmax_row_portable(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
         return;
     }
     for s in row.iter_mut() {
-        *s = crate::host_math::exp(*s - max);
+        *s = if EXACT {
+            (*s - max).exp()
+        } else {
+            crate::host_math::exp(*s - max)
+        };
     }
     let mut sums = [0f32; LANES];
     let mut chunks = row.chunks_exact(LANES);

@@ -175,7 +175,7 @@ pub(crate) fn forward(
                     matmul_into(p, qm, false, km, true, scale);
                     for i in 0..lq {
                         let row = bias.map(|bs| bs.row(bi, hi, i));
-                        softmax_row(&mut p[i * lk..(i + 1) * lk], row, BiasMode::Add);
+                        softmax_row::<true>(&mut p[i * lk..(i + 1) * lk], row, BiasMode::Add);
                     }
                     let w: &[f32] = match drop {
                         Some(m) => {
@@ -338,7 +338,7 @@ pub(crate) fn block_local_forward(
                     matmul_into(p, qm, false, Mat::dense(ks, 3 * s, d), true, scale);
                     let row = &mask[win * 3 * s..(win + 1) * 3 * s];
                     for i in 0..s {
-                        softmax_row(
+                        softmax_row::<true>(
                             &mut p[i * 3 * s..(i + 1) * 3 * s],
                             Some(row),
                             BiasMode::Replace,
@@ -489,7 +489,7 @@ pub(crate) fn local_mha_forward(
                     let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
                     for (i, prow) in p.chunks_exact_mut(3 * s).enumerate() {
                         let row = &rows[i * 3 * s..(i + 1) * 3 * s];
-                        softmax_row(prow, Some(row), BiasMode::Replace);
+                        softmax_row::<true>(prow, Some(row), BiasMode::Replace);
                     }
                     matmul_into(o, Mat::dense(p, s, 3 * s), false, vm, false, 1.0);
                 },

@@ -19,7 +19,7 @@ use burn::backend::{
 };
 use burn::tensor::{DType, Tensor, TensorData};
 use std::cell::Cell;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 thread_local! {
     static GENERIC: Cell<bool> = const { Cell::new(false) };
@@ -39,13 +39,23 @@ pub fn with_generic_autodiff<R>(f: impl FnOnce() -> R) -> R {
     out
 }
 
+/// `REDMOTION_GENERIC_AUTODIFF=1` in the environment: burn's generic ops everywhere (read
+/// once per process).
+fn generic_from_env() -> bool {
+    static FROM_ENV: OnceLock<bool> = OnceLock::new();
+    *FROM_ENV.get_or_init(|| {
+        std::env::var("REDMOTION_GENERIC_AUTODIFF").is_ok_and(|v| !v.is_empty() && v != "0")
+    })
+}
+
 /// `true` when the training kernels run `x`: an f32 autodiff tensor on the CPU, outside
-/// [`with_generic_autodiff`].
+/// [`with_generic_autodiff`] and without `REDMOTION_GENERIC_AUTODIFF=1`.
 pub(crate) fn host_training_applies<const D: usize>(x: &Tensor<D>) -> bool {
     x.is_autodiff()
         && x.dtype() == DType::F32
         && x.device() == crate::cpu()
         && !GENERIC.with(Cell::get)
+        && !generic_from_env()
 }
 
 /// Everything but the tensors: where the heads are, whether kv is q, the dropout of the
