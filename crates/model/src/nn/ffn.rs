@@ -94,13 +94,17 @@ const FFN_CHUNK_ROWS: usize = 256;
 /// Apply a row-wise function to `x` in chunks of [`FFN_CHUNK_ROWS`] rows; outside autodiff the
 /// chunks run in parallel on the rayon pool (the CPU backend runs elementwise ops on the calling
 /// thread, so this is what uses every core when the batch has a single sample).
+///
+/// Under autodiff `f` sees all rows at once: the graph keeps every chunk's activations anyway,
+/// and each chunk's `narrow` has a backward that zero-fills a gradient of the *whole* input and
+/// adds them all up, quadratic in the rows (a quarter of a `tra-dec-b` training step).
 /// x: [B, N, D] -> [B, N, D'] (f maps [r, D] -> [r, D'])
 pub(crate) fn by_row_chunks(x: Tensor<3>, f: impl Fn(Tensor<2>) -> Tensor<2> + Sync) -> Tensor<3> {
     use rayon::prelude::*;
     let [b, n, d] = x.dims();
     let rows = b * n;
     let flat = x.reshape([rows, d]);
-    let out = if rows <= FFN_CHUNK_ROWS {
+    let out = if rows <= FFN_CHUNK_ROWS || flat.is_autodiff() {
         f(flat)
     } else {
         let chunks: Vec<Tensor<2>> = (0..rows)
