@@ -430,23 +430,22 @@ impl RopeTables {
                 &self.cos[t * dh..(t + 1) * dh],
                 &self.sin[t * dh..(t + 1) * dh],
             );
-            let mut rot = [0f32; MAX_LOCAL_HEAD_WIDTH];
-            let rot = &mut rot[..dh];
-            for c in 0..half {
-                if transposed {
-                    rot[c] = row[half + c] * sn[half + c];
-                    rot[half + c] = -row[c] * sn[c];
-                } else {
-                    rot[c] = -row[half + c];
-                    rot[half + c] = row[c];
+            let (lo, hi) = row.split_at_mut(half);
+            let (c_lo, c_hi) = cs.split_at(half);
+            let (s_lo, s_hi) = sn.split_at(half);
+            // Straight loops over the two halves (no scratch row), so they vectorise.
+            if transposed {
+                for c in 0..half {
+                    let (a, b) = (lo[c], hi[c]);
+                    lo[c] = a * c_lo[c] + b * s_hi[c];
+                    hi[c] = b * c_hi[c] - a * s_lo[c];
                 }
-            }
-            for c in 0..dh {
-                row[c] = if transposed {
-                    row[c] * cs[c] + rot[c]
-                } else {
-                    row[c] * cs[c] + rot[c] * sn[c]
-                };
+            } else {
+                for c in 0..half {
+                    let (a, b) = (lo[c], hi[c]);
+                    lo[c] = a * c_lo[c] - b * s_lo[c];
+                    hi[c] = b * c_hi[c] + a * s_hi[c];
+                }
             }
         }
     }

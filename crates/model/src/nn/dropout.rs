@@ -92,12 +92,11 @@ impl Dropout {
     }
 }
 
-/// Elements per parallel task (even, so that each task starts on a whole 64-bit draw).
+/// Elements per parallel task (a multiple of 4, so that each task starts on a whole draw).
 const MASK_CHUNK: usize = 1 << 16;
 
-/// The scaled keep mask of `n` elements: `1/keep` with probability `keep`, else 0. Element `i`
-/// uses half `i % 2` of draw `i / 2` of the generator seeded by `seed`, so the mask depends on
-/// nothing but (seed, n, keep).
+/// The scaled keep mask of `n` elements: `1/keep` with probability `keep` (to 1/65536), else
+/// 0; it depends on nothing but (seed, n, keep) ([`fill_keep_mask`] says how).
 pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
     let mut mask = vec![0f32; n];
     let m = DropMask { seed, keep };
@@ -107,30 +106,38 @@ pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
     mask
 }
 
-/// Elements `first .. first + out.len()` of the mask [`keep_mask`] gives for `m`.
+/// Elements `first .. first + out.len()` of the mask [`keep_mask`] gives for `m`: element `i`
+/// is kept iff 16-bit lane `i % 4` of draw `i / 4` is below `round(keep · 2^16)`, so the keep
+/// probability is that threshold / 65536 (0.9 -> 0.899994); four elements per hash keep the
+/// generator at a few per cent of a training step.
 pub(crate) fn fill_keep_mask(m: DropMask, first: usize, out: &mut [f32]) {
-    // kept iff a uniform 32-bit draw u < threshold, so P(kept) = threshold / 2^32.
-    let threshold = (m.keep.clamp(0.0, 1.0) * 4_294_967_296.0).round() as u64;
+    let threshold = (m.keep.clamp(0.0, 1.0) * 65_536.0).round() as u64;
     let scale = (1.0 / m.keep) as f32;
-    let value = |u: u64| if u < threshold { scale } else { 0.0 };
     let draw = |j: usize| {
         splitmix64(
             m.seed
                 .wrapping_add((j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93)),
         )
     };
-    let (i, rest) = match out.split_first_mut() {
-        Some((v, tail)) if first % 2 == 1 => {
-            *v = value(draw(first / 2) >> 32);
-            (first + 1, tail)
+    let value = |r: u64, lane: usize| {
+        if (r >> (16 * lane)) & 0xFFFF < threshold {
+            scale
+        } else {
+            0.0
         }
-        _ => (first, out),
     };
-    for (j, pair) in rest.chunks_mut(2).enumerate() {
-        let r = draw(i / 2 + j);
-        pair[0] = value(r & 0xFFFF_FFFF);
-        if let Some(second) = pair.get_mut(1) {
-            *second = value(r >> 32);
+    // The head up to the next multiple of 4, then whole draws.
+    let lead = ((4 - first % 4) % 4).min(out.len());
+    let (head, body) = out.split_at_mut(lead);
+    for (k, v) in head.iter_mut().enumerate() {
+        let i = first + k;
+        *v = value(draw(i / 4), i % 4);
+    }
+    let start = (first + lead) / 4;
+    for (j, quad) in body.chunks_mut(4).enumerate() {
+        let r = draw(start + j);
+        for (lane, v) in quad.iter_mut().enumerate() {
+            *v = value(r, lane);
         }
     }
 }
@@ -171,7 +178,14 @@ mod tests {
             seed: 11,
             keep: 0.7,
         };
-        for (first, len) in [(0, 5), (1, 4), (65_535, 3), (131_071, 70_000)] {
+        for (first, len) in [
+            (0, 5),
+            (1, 4),
+            (2, 1),
+            (3, 9),
+            (65_535, 3),
+            (131_071, 70_000),
+        ] {
             let mut part = vec![0f32; len];
             fill_keep_mask(m, first, &mut part);
             assert_eq!(part, &a[first..first + len], "window {first}+{len}");
