@@ -10,6 +10,7 @@ pub mod baseline;
 pub mod bench;
 pub mod config;
 pub mod device;
+mod dropout_mask;
 pub mod error;
 pub mod heads;
 mod host_attention;

@@ -24,14 +24,14 @@
 //! embedding: the backward rotates dQ and dK back with the transposed rotation.
 //!
 //! The dropout mask is not stored: both passes regenerate it from its seed
-//! ([`crate::nn::fill_keep_mask`]). Rows without a finite logit have P = 0 (as in the inference
+//! ([`crate::dropout_mask::fill_keep_mask`]). Rows without a finite logit have P = 0 (as in the inference
 //! kernels), so they give 0 and pass no gradient, where PyTorch gives NaN.
 
 use super::{
     Bias, BiasMode, LocalMhaDims, LocalMhaTask, Mat, RopeTables, local_mha_rows, look_around_rows,
     merge_heads, softmax_row,
 };
-use crate::nn::{DropMask, fill_keep_mask};
+use crate::dropout_mask::{DropMask, fill_keep_mask};
 use rayon::prelude::*;
 
 /// Where the heads are in the packed projections: head `h` of the queries is columns
@@ -311,9 +311,7 @@ fn add_into(dst: &mut [f32], src: &[f32]) {
 /// a logit wherever it is non-zero.
 /// q, k, v: [b, w·s, d]
 pub(crate) fn block_local_forward(
-    q: &[f32],
-    k: &[f32],
-    v: &[f32],
+    [q, k, v]: [&[f32]; 3],
     mask: &[f32],
     [b, w, s, d]: [usize; 4],
     pad: f32,
@@ -363,9 +361,7 @@ pub(crate) fn block_local_forward(
 /// look-around gradients of each window are summed back into the three windows they came
 /// from (the `pad` rows are constants).
 pub(crate) fn block_local_backward(
-    q: &[f32],
-    k: &[f32],
-    v: &[f32],
+    [q, k, v]: [&[f32]; 3],
     mask: &[f32],
     weights: &[f32],
     grad: &[f32],

@@ -6,9 +6,10 @@
 //! Used for f32 autodiff tensors on the CPU ([`host_training_applies`]); other devices, and
 //! the reference in tests ([`with_generic_autodiff`]), keep burn's decomposed ops.
 
+use crate::dropout_mask::DropMask;
 use crate::host_attention::Bias;
 use crate::host_attention::train::{self, PackedHeads, PackedShapes};
-use crate::nn::{DropMask, Dropout};
+use crate::nn::Dropout;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
@@ -353,9 +354,7 @@ impl BlockLocalAttentionBackend for Flex {
         let dims = windows(&q, spec.window);
         let [b, w, s, d] = dims;
         let (out, weights) = train::block_local_forward(
-            values(&q),
-            values(&k),
-            values(&v),
+            [values(&q), values(&k), values(&v)],
             values(&mask),
             dims,
             spec.pad,
@@ -384,9 +383,7 @@ impl BlockLocalAttentionBackend for Flex {
         let (weights, grad) = (contiguous(weights), contiguous(grad));
         let dims = windows(&q, spec.window);
         let (gq, gk, gv) = train::block_local_backward(
-            values(&q),
-            values(&k),
-            values(&v),
+            [values(&q), values(&k), values(&v)],
             values(&mask),
             values(&weights),
             values(&grad),
@@ -682,7 +679,8 @@ pub(crate) fn local_mha_attention(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::{heads as split_heads, keep_mask, merge};
+    use crate::dropout_mask::keep_mask;
+    use crate::nn::{heads as split_heads, merge};
     use burn::tensor::activation::softmax;
 
     fn seq(n: usize, seed: f32) -> Vec<f32> {

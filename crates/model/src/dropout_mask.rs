@@ -1,0 +1,134 @@
+//! Dropout keep masks from a counter-based generator: what [`crate::nn::Dropout`] multiplies
+//! by, and what the training kernels ([`crate::host_attention::train`]) regenerate in their
+//! backward instead of storing the mask. SplitMix64 of the element's draw index, so a mask
+//! depends on nothing but its seed, length and keep probability (not on the thread count).
+
+use rayon::prelude::*;
+
+/// SplitMix64's output function of one counter value.
+fn splitmix64(x: u64) -> u64 {
+    let mut z = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A dropout mask by its generator: what an op stores instead of the mask itself.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct DropMask {
+    /// Seed of the counter-based generator.
+    pub(crate) seed: u64,
+    /// Keep probability, in (0, 1].
+    pub(crate) keep: f64,
+}
+
+/// Elements per parallel task (a multiple of 4, so that each task starts on a whole draw).
+const MASK_CHUNK: usize = 1 << 16;
+
+/// The scaled keep mask of `n` elements: `1/keep` with probability `keep` (to 1/65536), else
+/// 0; it depends on nothing but (seed, n, keep) ([`fill_keep_mask`] says how).
+pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
+    let mut mask = vec![0f32; n];
+    let m = DropMask { seed, keep };
+    mask.par_chunks_mut(MASK_CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| fill_keep_mask(m, c * MASK_CHUNK, chunk));
+    mask
+}
+
+/// Elements `first .. first + out.len()` of the mask [`keep_mask`] gives for `m`: element `i`
+/// is kept iff 16-bit lane `i % 4` of draw `i / 4` is below `round(keep · 2^16)`, so the keep
+/// probability is that threshold / 65536 (0.9 -> 0.899994); four elements per hash keep the
+/// generator at a few per cent of a training step.
+pub(crate) fn fill_keep_mask(m: DropMask, first: usize, out: &mut [f32]) {
+    let threshold = (m.keep.clamp(0.0, 1.0) * 65_536.0).round() as u64;
+    let scale = (1.0 / m.keep) as f32;
+    let draw = |j: usize| {
+        splitmix64(
+            m.seed
+                .wrapping_add((j as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93)),
+        )
+    };
+    let value = |r: u64, lane: usize| {
+        if (r >> (16 * lane)) & 0xFFFF < threshold {
+            scale
+        } else {
+            0.0
+        }
+    };
+    // The head up to the next multiple of 4, then whole draws.
+    let lead = ((4 - first % 4) % 4).min(out.len());
+    let (head, body) = out.split_at_mut(lead);
+    for (k, v) in head.iter_mut().enumerate() {
+        let i = first + k;
+        *v = value(draw(i / 4), i % 4);
+    }
+    let start = (first + lead) / 4;
+    for (j, quad) in body.chunks_mut(4).enumerate() {
+        let r = draw(start + j);
+        for (lane, v) in quad.iter_mut().enumerate() {
+            *v = value(r, lane);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mask_keeps_the_expected_share_with_the_scale() {
+        for keep in [0.9, 0.5, 0.1] {
+            let n = 200_001;
+            let m = keep_mask(7, n, keep);
+            let scale = (1.0 / keep) as f32;
+            assert!(m.iter().all(|&v| v == 0.0 || v == scale));
+            let kept = m.iter().filter(|&&v| v > 0.0).count() as f64 / n as f64;
+            // 5 binomial standard deviations.
+            let sd = (keep * (1.0 - keep) / n as f64).sqrt();
+            assert!((kept - keep).abs() < 5.0 * sd, "keep {keep}: kept {kept}");
+            // The scale keeps the mean: E[mask] = 1.
+            let mean = m.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+            assert!(
+                (mean - 1.0).abs() < 5.0 * sd / keep,
+                "keep {keep}: mean {mean}"
+            );
+        }
+    }
+
+    #[test]
+    fn mask_depends_only_on_its_seed() {
+        let a = keep_mask(11, 300_000, 0.7);
+        assert_eq!(a, keep_mask(11, 300_000, 0.7));
+        assert_ne!(a, keep_mask(12, 300_000, 0.7));
+        // A prefix of a longer mask is the shorter mask: tasks do not shift the stream.
+        assert_eq!(&keep_mask(11, 400_000, 0.7)[..300_000], &a[..]);
+        // Any window, odd starts included, is that window of the whole mask.
+        let m = DropMask {
+            seed: 11,
+            keep: 0.7,
+        };
+        for (first, len) in [
+            (0, 5),
+            (1, 4),
+            (2, 1),
+            (3, 9),
+            (65_535, 3),
+            (131_071, 70_000),
+        ] {
+            let mut part = vec![0f32; len];
+            fill_keep_mask(m, first, &mut part);
+            assert_eq!(part, &a[first..first + len], "window {first}+{len}");
+        }
+        // Neighbouring elements are not correlated (both halves of a draw are used).
+        let both = a
+            .chunks(2)
+            .filter(|p| p.len() == 2 && p[0] > 0.0 && p[1] > 0.0)
+            .count();
+        let share = both as f64 / 150_000.0;
+        assert!(
+            (share - 0.49).abs() < 0.01,
+            "P(both kept) {share}, expected 0.49"
+        );
+    }
+}
