@@ -733,7 +733,14 @@ mod tests {
     /// Output and q/kv gradients of the op and of the reference agree, with key padding, a
     /// per-head relative bias and (optionally) dropout.
     fn check(self_attention: bool, keep: Option<f64>) {
-        let (b, lq, lk, heads, dh) = (2, 5, if self_attention { 5 } else { 7 }, 3, 4);
+        // (batch, queries, keys, heads, head width); self-attention uses keys = queries.
+        for (b, lq, lk, heads, dh) in [(2, 5, 7, 3, 4), (1, 1, 9, 2, 8), (3, 6, 3, 1, 16)] {
+            let lk = if self_attention { lq } else { lk };
+            check_shape(self_attention, keep, [b, lq, lk, heads, dh]);
+        }
+    }
+
+    fn check_shape(self_attention: bool, keep: Option<f64>, [b, lq, lk, heads, dh]: [usize; 5]) {
         let w = heads * dh;
         let (cq, ckv) = if self_attention {
             (3 * w, 3 * w)
@@ -757,10 +764,12 @@ mod tests {
                 dh,
             }
         };
-        // Key padding: batch 1 blocks its last two keys; plus a [1, H, Lq, Lk] bias.
+        // Key padding: the last batch blocks its last two keys; plus a [1, H, Lq, Lk] bias.
         let mut pad = vec![0f32; b * lk];
-        pad[2 * lk - 1] = f32::NEG_INFINITY;
-        pad[2 * lk - 2] = f32::NEG_INFINITY;
+        if lk >= 3 {
+            pad[b * lk - 1] = f32::NEG_INFINITY;
+            pad[b * lk - 2] = f32::NEG_INFINITY;
+        }
         let bias =
             || t(pad.clone(), [b, 1, 1, lk]) + t(seq(heads * lq * lk, 0.4), [1, heads, lq, lk]);
         let qv = seq(b * lq * cq, 0.1);
@@ -803,7 +812,8 @@ mod tests {
         };
         let (o1, q1, kv1) = run(true);
         let (o2, q2, kv2) = run(false);
-        let case = format!("self {self_attention}, keep {keep:?}");
+        let case =
+            format!("self {self_attention}, keep {keep:?}, [{b}, {lq}, {lk}, {heads}, {dh}]");
         assert_close(&o1, &o2, &format!("{case}: output"));
         assert_close(&q1, &q2, &format!("{case}: dq"));
         if let (Some(a), Some(r)) = (kv1, kv2) {
@@ -882,10 +892,16 @@ mod tests {
     /// window whose keys are all blocked (its queries attend uniformly, in both).
     #[test]
     fn block_local_attention_matches_the_decomposed_gradients() {
+        // (batch, tokens, width, window): padded to whole windows, one window, several.
+        for dims in [[2, 11, 8, 4], [2, 3, 16, 4], [3, 16, 4, 2]] {
+            block_local_case(dims);
+        }
+    }
+
+    fn block_local_case([b, n, d, window]: [usize; 4]) {
         use crate::masks::block_local_mask;
         use crate::nn::BlockLocalAttn;
         let device = crate::cpu().autodiff();
-        let (b, n, d, window) = (2, 11, 8, 4);
         let attn = BlockLocalAttn::new(d, window, &device);
         // Batch 1: only tokens 0..2 are real, so its last window sees no real key at all.
         let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < 2).collect();
@@ -910,7 +926,7 @@ mod tests {
         let (own, reference) = (run(false), run(true));
         let names = ["output", "dx", "dWq", "dbq", "dWk", "dbk", "dWv", "dbv"];
         for ((a, r), name) in own.iter().zip(&reference).zip(names) {
-            assert_close(a, r, name);
+            assert_close(a, r, &format!("[{b}, {n}, {d}] window {window}: {name}"));
         }
         assert!(own[1].iter().any(|&x| x != 0.0));
     }
@@ -920,10 +936,16 @@ mod tests {
     /// that is not a multiple of the window.
     #[test]
     fn local_mha_matches_the_decomposed_gradients() {
+        // (batch, tokens, width, heads, window).
+        for dims in [[2, 11, 16, 2, 4], [1, 5, 8, 1, 8], [2, 16, 32, 4, 2]] {
+            local_mha_case(dims);
+        }
+    }
+
+    fn local_mha_case([b, n, d, heads, window]: [usize; 5]) {
         use crate::masks::exact_local_mask;
         use crate::nn::LocalMha;
         let device = crate::cpu().autodiff();
-        let (b, n, d, heads, window) = (2, 11, 16, 2, 4);
         let attn = LocalMha::new(d, heads, window, &device);
         let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < 6).collect();
         let mask = exact_local_mask(&valid, b, n, window, &device);
@@ -953,7 +975,11 @@ mod tests {
             .zip(&reference)
             .zip(["output", "dx", "dWqkv", "dWout", "dγ"])
         {
-            assert_close(a, r, name);
+            assert_close(
+                a,
+                r,
+                &format!("[{b}, {n}, {d}] {heads} heads, window {window}: {name}"),
+            );
         }
     }
 }
