@@ -299,13 +299,8 @@ pub(crate) fn local_mha_attention(
             )
         },
         |(qs, ks, vs, scores), (task, o)| {
-            let (bh, wi) = (task / w, task % w);
-            let (bi, hi) = (bh / heads, bh % heads);
-            let at = LocalMhaTask {
-                b: bi,
-                h: hi,
-                w: wi,
-            };
+            let at = LocalMhaTask::of_index(task, w, heads);
+            let (bi, wi) = (at.b, at.w);
             local_mha_rows(
                 &x,
                 at,
@@ -336,6 +331,18 @@ struct LocalMhaTask {
     b: usize,
     h: usize,
     w: usize,
+}
+
+impl LocalMhaTask {
+    /// Task `index` of the `(batch, head, window)` enumeration, windows fastest.
+    fn of_index(index: usize, windows: usize, heads: usize) -> Self {
+        let (bh, w) = (index / windows, index % windows);
+        Self {
+            b: bh / heads,
+            h: bh % heads,
+            w,
+        }
+    }
 }
 
 /// `LocalMHA`'s sizes: windows per sequence, window, heads, model width.

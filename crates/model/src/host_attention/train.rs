@@ -255,12 +255,7 @@ pub(crate) fn backward(
                         *d *= k;
                     }
                 }
-                for (drow, prow) in ds.chunks_exact_mut(lk).zip(p.chunks_exact(lk)) {
-                    let delta: f32 = drow.iter().zip(prow).map(|(&d, &x)| d * x).sum();
-                    for (d, &x) in drow.iter_mut().zip(prow) {
-                        *d = x * (*d - delta);
-                    }
-                }
+                softmax_backward(ds, p, lk, |_| None);
                 let dsm = Mat::dense(ds, lq, lk);
                 matmul_into(&mut dq, dsm, false, km, false, scale);
                 matmul_into(&mut dk, dsm, true, qm, false, scale);
@@ -296,6 +291,36 @@ pub(crate) fn backward(
         }
     }
     (gq, gkv)
+}
+
+/// In place, row by row: dS = P ⊙ (dP − rowsum(dP ⊙ P)), the softmax backward, with dP in
+/// `ds` and the weights P in `p`, rows of `cols`. `replaced(i)`: the `masked_fill`-form mask
+/// row of row i (a non-zero entry replaced its logit by a constant, which passes no gradient).
+fn softmax_backward<'a>(
+    ds: &mut [f32],
+    p: &[f32],
+    cols: usize,
+    replaced: impl Fn(usize) -> Option<&'a [f32]>,
+) {
+    for (i, (drow, prow)) in ds
+        .chunks_exact_mut(cols)
+        .zip(p.chunks_exact(cols))
+        .enumerate()
+    {
+        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
+        match replaced(i) {
+            Some(mask) => {
+                for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(mask) {
+                    *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
+                }
+            }
+            None => {
+                for (g, &x) in drow.iter_mut().zip(prow) {
+                    *g = x * (*g - delta);
+                }
+            }
+        }
+    }
 }
 
 /// dst += src, elementwise.
@@ -393,13 +418,7 @@ pub(crate) fn block_local_backward(
                     matmul_into(dv, Mat::dense(p, s, 3 * s), true, go, false, 1.0);
                     matmul_into(ds, go, false, vm, true, 1.0);
                     let row = &mask[win * 3 * s..(win + 1) * 3 * s];
-                    for (drow, prow) in ds.chunks_exact_mut(3 * s).zip(p.chunks_exact(3 * s)) {
-                        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
-                        for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(row) {
-                            // A replaced logit is a constant: no gradient reaches q·kᵀ.
-                            *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
-                        }
-                    }
+                    softmax_backward(ds, p, 3 * s, |_| Some(row));
                     let dsm = Mat::dense(ds, s, 3 * s);
                     let qm = Mat::dense(&q[win * rows..(win + 1) * rows], s, d);
                     matmul_into(dq, dsm, false, km, false, scale);
@@ -470,13 +489,8 @@ pub(crate) fn local_mha_forward(
                     )
                 },
                 |(qs, ks, vs), (task, (o, p))| {
-                    let (bh, wi) = (task / w, task % w);
-                    let (bi, hi) = (bh / heads, bh % heads);
-                    let at = LocalMhaTask {
-                        b: bi,
-                        h: hi,
-                        w: wi,
-                    };
+                    let at = LocalMhaTask::of_index(task, w, heads);
+                    let (bi, wi) = (at.b, at.w);
                     local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
                     rope.rotate(qs, 2 * s);
                     rope.rotate(ks, 0);
@@ -541,13 +555,8 @@ pub(crate) fn local_mha_backward(
                     )
                 },
                 |(qs, ks, vs, ds), (task, ((dq, dk), dv))| {
-                    let (bh, wi) = (task / w, task % w);
-                    let (bi, hi) = (bh / heads, bh % heads);
-                    let at = LocalMhaTask {
-                        b: bi,
-                        h: hi,
-                        w: wi,
-                    };
+                    let at = LocalMhaTask::of_index(task, w, heads);
+                    let (bi, hi, wi) = (at.b, at.h, at.w);
                     local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
                     rope.rotate(qs, 2 * s);
                     rope.rotate(ks, 0);
@@ -557,17 +566,7 @@ pub(crate) fn local_mha_backward(
                     matmul_into(dv, Mat::dense(p, s, 3 * s), true, go, false, 1.0);
                     matmul_into(ds, go, false, vm, true, 1.0);
                     let masks = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
-                    for ((drow, prow), mrow) in ds
-                        .chunks_exact_mut(3 * s)
-                        .zip(p.chunks_exact(3 * s))
-                        .zip(masks.chunks_exact(3 * s))
-                    {
-                        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
-                        for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(mrow) {
-                            // A replaced logit is a constant: no gradient reaches q·kᵀ.
-                            *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
-                        }
-                    }
+                    softmax_backward(ds, p, 3 * s, |i| Some(&masks[i * 3 * s..(i + 1) * 3 * s]));
                     let dsm = Mat::dense(ds, s, 3 * s);
                     matmul_into(dq, dsm, false, km, false, 1.0);
                     matmul_into(dk, dsm, true, Mat::dense(qs, s, dh), false, 1.0);
