@@ -46,6 +46,30 @@ pub(crate) struct PackedHeads {
     pub(crate) dh: usize,
 }
 
+impl PackedHeads {
+    /// Self-attention from one packed qkv projection `[.., 3d]` (q | k | v).
+    pub(crate) fn self_attention(d: usize, heads: usize) -> Self {
+        Self {
+            q_col: 0,
+            k_col: d,
+            v_col: 2 * d,
+            heads,
+            dh: d / heads,
+        }
+    }
+
+    /// Cross-attention: queries `[.., d]`, packed keys and values `[.., 2d]` (k | v).
+    pub(crate) fn cross_attention(d: usize, heads: usize) -> Self {
+        Self {
+            q_col: 0,
+            k_col: 0,
+            v_col: d,
+            heads,
+            dh: d / heads,
+        }
+    }
+}
+
 /// The shapes of one packed attention: q `[b, lq, cq]`, kv `[b, lk, ckv]`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) struct PackedShapes {

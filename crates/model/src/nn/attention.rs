@@ -134,13 +134,7 @@ impl PackedAttn {
         let h = self.heads;
         let d = self.in_w.dims()[0];
         if host_training_applies(&qkv) {
-            let at = PackedHeads {
-                q_col: 0,
-                k_col: d,
-                v_col: 2 * d,
-                heads: h,
-                dh: d / h,
-            };
+            let at = PackedHeads::self_attention(d, h);
             let o = super::attention_grad::packed_attention(qkv, None, at, bias, drop);
             return self.out.forward(o);
         }
@@ -186,13 +180,7 @@ impl PackedAttn {
         let q = self.proj(xq, 0, d);
         let kv = self.proj(xkv, d, 3 * d);
         if !exact_nan && host_training_applies(&q) {
-            let at = PackedHeads {
-                q_col: 0,
-                k_col: 0,
-                v_col: d,
-                heads: self.heads,
-                dh: d / self.heads,
-            };
+            let at = PackedHeads::cross_attention(d, self.heads);
             let o = super::attention_grad::packed_attention(q, Some(kv), at, bias, drop);
             return self.out.forward(o);
         }

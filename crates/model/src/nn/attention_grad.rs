@@ -34,10 +34,15 @@ thread_local! {
 /// calling thread (the reference the kernels are tested against; model code picks its kernels
 /// on the thread that calls `forward`).
 pub fn with_generic_autodiff<R>(f: impl FnOnce() -> R) -> R {
-    let before = GENERIC.with(|g| g.replace(true));
-    let out = f();
-    GENERIC.with(|g| g.set(before));
-    out
+    /// Restores the previous setting, also when `f` panics.
+    struct Restore(bool);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            GENERIC.with(|g| g.set(self.0));
+        }
+    }
+    let _restore = Restore(GENERIC.with(|g| g.replace(true)));
+    f()
 }
 
 /// `REDMOTION_GENERIC_AUTODIFF=1` in the environment: burn's generic ops everywhere (read
@@ -101,13 +106,12 @@ fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
 
 fn values(t: &FloatTensor<Flex>) -> &[f32] {
     t.as_slice::<f32>()
-        .expect("packed attention tensors are contiguous f32 (checked by the caller)")
+        .expect("attention op tensors are contiguous f32 (checked by `host_training_applies`)")
 }
 
 fn shape3(t: &FloatTensor<Flex>) -> [usize; 3] {
     let dims = t.shape().to_vec();
-    dims.try_into()
-        .expect("packed attention projections are [B, L, C]")
+    dims.try_into().expect("attention op inputs are [B, L, C]")
 }
 
 fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
@@ -748,21 +752,9 @@ mod tests {
             (w, 2 * w)
         };
         let at = if self_attention {
-            PackedHeads {
-                q_col: 0,
-                k_col: w,
-                v_col: 2 * w,
-                heads,
-                dh,
-            }
+            PackedHeads::self_attention(w, heads)
         } else {
-            PackedHeads {
-                q_col: 0,
-                k_col: 0,
-                v_col: w,
-                heads,
-                dh,
-            }
+            PackedHeads::cross_attention(w, heads)
         };
         // Key padding: the last batch blocks its last two keys; plus a [1, H, Lq, Lk] bias.
         let mut pad = vec![0f32; b * lk];
@@ -855,13 +847,7 @@ mod tests {
     fn fully_blocked_rows_give_zero_and_finite_gradients() {
         let (b, l, heads, dh) = (1, 3, 2, 2);
         let w = heads * dh;
-        let at = PackedHeads {
-            q_col: 0,
-            k_col: w,
-            v_col: 2 * w,
-            heads,
-            dh,
-        };
+        let at = PackedHeads::self_attention(w, heads);
         let mut bias = vec![0f32; l * l];
         bias[l..2 * l].fill(f32::NEG_INFINITY); // query 1 sees nothing
         let q = t(seq(b * l * 3 * w, 0.5), [b, l, 3 * w]).require_grad();

@@ -10,6 +10,16 @@ use burn::module::Module;
 use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Tensor};
 
+/// Drop the padding tokens [`pad_tokens`] added. x: [B, N', D] -> [B, n, D]
+fn unpad(x: Tensor<3>, n: usize) -> Tensor<3> {
+    let [b, padded, d] = x.dims();
+    if padded == n {
+        x
+    } else {
+        x.slice([0..b, 0..n, 0..d])
+    }
+}
+
 /// Bring `x` into windows and concatenate each window with its two neighbours, filling the
 /// out-of-range neighbours with `pad` (local-attention's `look_around`).
 /// x: [B, W, S, C] -> [B, W, 3S, C]
@@ -77,11 +87,7 @@ impl BlockLocalAttn {
                     pad: -1.0,
                 },
             );
-            return if np == n {
-                out
-            } else {
-                out.slice([0..b, 0..n, 0..d])
-            };
+            return unpad(out, n);
         }
         if kernel_for(&xp, Dropout::default(), false) == Kernel::Host {
             let out = crate::host_attention::block_local_attention(
@@ -92,11 +98,7 @@ impl BlockLocalAttn {
                 s,
                 -1.0,
             );
-            return if np == n {
-                out
-            } else {
-                out.slice([0..b, 0..n, 0..d])
-            };
+            return unpad(out, n);
         }
         let q = self.to_q.forward(xp.clone()).reshape([b, w, s, d]);
         let k = look_around(self.to_k.forward(xp.clone()).reshape([b, w, s, d]), -1.0);
@@ -105,11 +107,7 @@ impl BlockLocalAttn {
         let sim =
             q.mul_scalar(scale).matmul(k.swap_dims(2, 3)) * mask.keep.clone() + mask.bias.clone();
         let out = softmax(sim, 3).matmul(v).reshape([b, np, d]);
-        if np == n {
-            out
-        } else {
-            out.slice([0..b, 0..n, 0..d])
-        }
+        unpad(out, n)
     }
 }
 
@@ -199,11 +197,7 @@ impl LocalMha {
             };
             let qkv = self.to_qkv.forward(xp);
             let out = super::attention_grad::local_mha_attention(qkv, mask.bias.clone(), spec);
-            let out = if np == n {
-                out
-            } else {
-                out.slice([0..b, 0..n, 0..d])
-            };
+            let out = unpad(out, n);
             return self.to_out.forward(out);
         }
         if kernel_for(&xp, Dropout::default(), false) == Kernel::Host {
@@ -215,11 +209,7 @@ impl LocalMha {
                 &self.inv_freq,
                 -1.0,
             );
-            let out = if np == n {
-                out
-            } else {
-                out.slice([0..b, 0..n, 0..d])
-            };
+            let out = unpad(out, n);
             return self.to_out.forward(out);
         }
         let qkv = self.to_qkv.forward(xp).chunk(3, 2);
@@ -237,11 +227,7 @@ impl LocalMha {
         let attn = softmax(sim, 4).reshape([b * h, w, s, 3 * s]);
         let out = attn.matmul(v).reshape([b, h, np, dh]);
         let out = merge(out);
-        let out = if np == n {
-            out
-        } else {
-            out.slice([0..b, 0..n, 0..d])
-        };
+        let out = unpad(out, n);
         self.to_out.forward(out)
     }
 }
