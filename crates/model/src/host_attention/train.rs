@@ -347,6 +347,17 @@ fn softmax_backward<'a>(
     }
 }
 
+/// The windows whose look-around holds window `src` (of `w`), as (part, window): part `p` of
+/// window `src + 1 - p`. Their look-around gradients sum into `src`'s.
+fn look_around_holders(src: usize, w: usize) -> impl Iterator<Item = (usize, usize)> {
+    (0..3).filter_map(move |part| {
+        (src + 1)
+            .checked_sub(part)
+            .filter(|&wi| wi < w)
+            .map(|wi| (part, wi))
+    })
+}
+
 /// dst += src, elementwise.
 fn add_into(dst: &mut [f32], src: &[f32]) {
     for (d, &s) in dst.iter_mut().zip(src) {
@@ -450,16 +461,13 @@ pub(crate) fn block_local_backward(
                 },
             );
     }
-    // Source window `src` is part `p` of window `src + 1 - p`.
+    // Each window sums the look-around gradients of the windows that hold it.
     let gather = |la_grads: &[f32]| {
         let mut g = vec![0f32; windows * rows];
         if rows > 0 {
             g.par_chunks_mut(rows).enumerate().for_each(|(win, dst)| {
                 let (bi, src) = (win / w, win % w);
-                for part in 0..3 {
-                    let Some(wi) = (src + 1).checked_sub(part).filter(|&wi| wi < w) else {
-                        continue;
-                    };
+                for (part, wi) in look_around_holders(src, w) {
                     let from = (bi * w + wi) * la + part * rows;
                     add_into(dst, &la_grads[from..from + rows]);
                 }
@@ -619,10 +627,7 @@ pub(crate) fn local_mha_backward(
                         let at = i * c3 + hi * dh;
                         add_into(&mut dst[at..at + dh], &q_rows[i * dh..(i + 1) * dh]);
                     }
-                    for part in 0..3 {
-                        let Some(wi) = (src + 1).checked_sub(part).filter(|&wi| wi < w) else {
-                            continue;
-                        };
+                    for (part, wi) in look_around_holders(src, w) {
                         let from = task(wi) * la + part * rows;
                         for i in 0..s {
                             let (k_at, v_at) = (i * c3 + d + hi * dh, i * c3 + 2 * d + hi * dh);
