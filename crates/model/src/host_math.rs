@@ -1,5 +1,5 @@
-//! Vectorisable f32 elementary functions for the CPU inference kernels, and the GEGLU gating
-//! built on them.
+//! Vectorisable f32 elementary functions for the CPU kernels, and the GEGLU gating (forward,
+//! and its gradient for training) built on them.
 //!
 //! burn 0.22's CPU backend evaluates `exp` and `erf` (inside GELU) with scalar libm calls; in a
 //! profile of model B at one agent GELU alone took ~15 % of the forward. The functions here are
@@ -9,6 +9,45 @@
 //! Allows `unsafe` (denied elsewhere in the workspace) only to call those wrappers after the
 //! run-time CPU check.
 #![allow(unsafe_code)]
+
+/// `$vis fn $name(args)` that runs `$body` (an `#[inline(always)]` function of the same
+/// arguments) compiled for AVX-512 or AVX2 + FMA when the CPU has them (checked at run time),
+/// else as portable code: the way the kernels of this crate get vectorised for the machine
+/// they run on without a `-C target-cpu` build.
+macro_rules! vectorised {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
+        $(#[$meta])*
+        $vis fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                /// # Safety
+                /// The CPU must support AVX-512F, AVX2 and FMA.
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                /// # Safety
+                /// The CPU must support AVX2 and FMA.
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $body($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports the enabled features (checked just above).
+                    return unsafe { avx512($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above.
+                    return unsafe { avx2($($arg),*) };
+                }
+            }
+            $body($($arg),*)
+        }
+    };
+}
+pub(crate) use vectorised;
 
 /// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
 /// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
@@ -90,38 +129,70 @@ pub(crate) fn gelu(x: f32) -> f32 {
     0.5 * x * one_plus_erf
 }
 
+/// GELU and its derivative, `(0.5·x·(1 + erf(x/√2)), Φ(x) + x·φ(x))`, where Φ is the normal
+/// CDF `0.5·(1 + erf(x/√2))` and φ its density `e^(−x²/2)/√(2π)`.
+#[inline(always)]
+fn gelu_with_slope(x: f32) -> (f32, f32) {
+    /// 1/√(2π)
+    const INV_SQRT_2PI: f32 = 0.398_942_3;
+    let z = x * std::f32::consts::FRAC_1_SQRT_2;
+    let c = erfc_nonneg(z.abs());
+    let two_cdf = if z >= 0.0 { 2.0 - c } else { c };
+    let pdf = exp(-0.5 * x * x) * INV_SQRT_2PI;
+    (0.5 * x * two_cdf, 0.5 * two_cdf + x * pdf)
+}
+
+vectorised! {
+    /// `out[i] = a[i]·gelu(g[i])` (GEGLU gating, the training forward); the slices have one
+    /// length.
+    pub(crate) fn geglu_into(a: &[f32], g: &[f32], out: &mut [f32]) => geglu_into_portable
+}
+
+#[inline(always)]
+fn geglu_into_portable(a: &[f32], g: &[f32], out: &mut [f32]) {
+    assert!(
+        a.len() == g.len() && a.len() == out.len(),
+        "GEGLU halves differ in length"
+    );
+    for ((o, &x), &y) in out.iter_mut().zip(a).zip(g) {
+        *o = x * gelu(y);
+    }
+}
+
+vectorised! {
+    /// The gradients of `y = a·gelu(g)` from `dy`: `da = dy·gelu(g)`, `dg = dy·a·gelu'(g)`;
+    /// the slices have one length.
+    pub(crate) fn geglu_backward_into(
+        a: &[f32],
+        g: &[f32],
+        dy: &[f32],
+        da: &mut [f32],
+        dg: &mut [f32],
+    ) => geglu_backward_portable
+}
+
+#[inline(always)]
+fn geglu_backward_portable(a: &[f32], g: &[f32], dy: &[f32], da: &mut [f32], dg: &mut [f32]) {
+    let n = a.len();
+    assert!(
+        g.len() == n && dy.len() == n && da.len() == n && dg.len() == n,
+        "GEGLU gradient buffers differ in length"
+    );
+    for (((&x, &y), &d), (ga, gg)) in a.iter().zip(g).zip(dy).zip(da.iter_mut().zip(dg)) {
+        let (value, slope) = gelu_with_slope(y);
+        *ga = d * value;
+        *gg = d * x * slope;
+    }
+}
+
 /// In place: `a[i] *= gelu(g[i])` (the GEGLU gating of model B's feed-forward).
 pub(crate) fn geglu_in_place(a: &mut [f32], g: &[f32]) {
     assert_eq!(a.len(), g.len(), "GEGLU halves differ in length");
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports the enabled features (checked just above).
-            return unsafe { geglu_avx512(a, g) };
-        }
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
-        {
-            // SAFETY: as above.
-            return unsafe { geglu_avx2(a, g) };
-        }
-    }
-    geglu_portable(a, g);
+    geglu_vectorised(a, g);
 }
 
-/// # Safety
-/// The CPU must support AVX-512F, AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx2,fma")]
-unsafe fn geglu_avx512(a: &mut [f32], g: &[f32]) {
-    geglu_portable(a, g)
-}
-
-/// # Safety
-/// The CPU must support AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn geglu_avx2(a: &mut [f32], g: &[f32]) {
-    geglu_portable(a, g)
+vectorised! {
+    fn geglu_vectorised(a: &mut [f32], g: &[f32]) => geglu_portable
 }
 
 #[inline(always)]
@@ -169,6 +240,40 @@ mod tests {
         let (mut a, g) = (vec![2.0f32; 37], vec![1.5f32; 37]);
         geglu_in_place(&mut a, &g);
         assert!(a.iter().all(|&v| v == 2.0 * gelu(1.5)));
+    }
+
+    #[test]
+    fn gelu_slope_matches_the_derivative_in_f64() {
+        let mut worst = 0f64;
+        let mut x = -12.0f32;
+        while x <= 12.0 {
+            let xd = x as f64;
+            let cdf = 0.5 * (1.0 + erf64(xd / std::f64::consts::SQRT_2));
+            let pdf = (-0.5 * xd * xd).exp() / (2.0 * std::f64::consts::PI).sqrt();
+            let (value, slope) = gelu_with_slope(x);
+            assert_eq!(value, gelu(x), "value at {x}");
+            worst = worst.max((slope as f64 - (cdf + xd * pdf)).abs());
+            x += 0.001_3;
+        }
+        assert!(worst < 3e-7, "slope error {worst}");
+        // The kernels: out = a·gelu(g); da = dy·gelu(g), dg = dy·a·gelu'(g).
+        let n = 37;
+        let a: Vec<f32> = (0..n).map(|i| 0.3 * i as f32 - 5.0).collect();
+        let g: Vec<f32> = (0..n).map(|i| 4.0 - 0.21 * i as f32).collect();
+        let dy: Vec<f32> = (0..n).map(|i| 1.0 + 0.1 * i as f32).collect();
+        let mut out = vec![0f32; n];
+        geglu_into(&a, &g, &mut out);
+        let (mut da, mut dg) = (vec![0f32; n], vec![0f32; n]);
+        geglu_backward_into(&a, &g, &dy, &mut da, &mut dg);
+        for i in 0..n {
+            let (value, slope) = gelu_with_slope(g[i]);
+            assert_eq!(out[i], a[i] * value);
+            assert_eq!(da[i], dy[i] * value);
+            assert_eq!(dg[i], dy[i] * a[i] * slope);
+        }
+        assert!(gelu_with_slope(f32::NAN).1.is_nan());
+        assert_eq!(gelu_with_slope(-20.0), (0.0, 0.0));
+        assert_eq!(gelu_with_slope(20.0), (20.0, 1.0));
     }
 
     /// erf in f64 by its Taylor series (|x| <= 3) or continued fraction (|x| > 3): accurate to

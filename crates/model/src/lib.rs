@@ -14,6 +14,7 @@ mod dropout_mask;
 pub mod error;
 pub mod heads;
 mod host_attention;
+mod host_layer_norm;
 mod host_math;
 pub mod infer;
 pub mod inputs;

@@ -171,7 +171,7 @@ fn check_training_step(
     // The conf head's last bias adds one scalar to all six logits: its gradient is zero up
     // to rounding, so it is compared absolutely (README 7.4).
     let zero_grad = "decoder._decoders.0.mlp_head.mlp_conf._decoders.0.fc_layers.4.bias";
-    let (mut total, mut worst, mut norms) = (0f64, 0f32, 0usize);
+    let (mut total, mut worst, mut norms) = (0f64, (0f32, ""), 0usize);
     for (key, t) in &want.tensors {
         let Some(param) = key.strip_prefix("gradnorm.") else {
             continue;
@@ -194,13 +194,18 @@ fn check_training_step(
             }
         } else {
             let e = (norm - w).abs() / w.abs().max(1e-30);
-            worst = worst.max(e);
+            if e > worst.0 {
+                worst = (e, param);
+            }
             if e.is_nan() || e > 1e-4 * tol_scale() {
                 fails.push(format!("{param}: grad norm {norm} vs {w} (rel {e:.3e})"));
             }
         }
     }
-    println!("parity B.gradnorm.*: {norms} norms, worst rel err {worst:.3e}");
+    println!(
+        "parity B.gradnorm.*: {norms} norms, worst rel err {:.3e} ({})",
+        worst.0, worst.1
+    );
     if norms != 465 || g.tensors.len() != 465 {
         fails.push(format!(
             "{norms} fixture norms and {} parameters with a gradient, expected 465 each",
@@ -253,3 +258,4 @@ fn model_b_training_check_catches_a_wrong_rotary_embedding() {
         "the full-gradient check missed it: {fails:?}"
     );
 }
+

@@ -331,16 +331,21 @@ fn softmax_backward<'a>(
         .zip(p.chunks_exact(cols))
         .enumerate()
     {
-        let delta: f32 = drow.iter().zip(prow).map(|(&g, &x)| g * x).sum();
+        let delta: f64 = drow
+            .iter()
+            .zip(prow)
+            .map(|(&g, &x)| g as f64 * x as f64)
+            .sum();
+        let ds = |g: f32, x: f32| (x as f64 * (g as f64 - delta)) as f32;
         match replaced(i) {
             Some(mask) => {
                 for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(mask) {
-                    *g = if m == 0.0 { x * (*g - delta) } else { 0.0 };
+                    *g = if m == 0.0 { ds(*g, x) } else { 0.0 };
                 }
             }
             None => {
                 for (g, &x) in drow.iter_mut().zip(prow) {
-                    *g = x * (*g - delta);
+                    *g = ds(*g, x);
                 }
             }
         }

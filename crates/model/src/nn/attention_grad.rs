@@ -30,6 +30,19 @@ thread_local! {
     static BACKWARDS: Cell<usize> = const { Cell::new(0) };
 }
 
+/// Counts one backward pass of a training op on this thread (tests check that the op, not
+/// the decomposed form, ran).
+pub(super) fn count_backward() {
+    #[cfg(test)]
+    BACKWARDS.with(|n| n.set(n.get() + 1));
+}
+
+/// Backward passes of the training ops run on this thread so far.
+#[cfg(test)]
+pub(super) fn backwards() -> usize {
+    BACKWARDS.with(Cell::get)
+}
+
 /// Runs `f` with burn's generic autodiff ops instead of this crate's training kernels on the
 /// calling thread (the reference the kernels are tested against; model code picks its kernels
 /// on the thread that calls `forward`).
@@ -96,7 +109,7 @@ pub(crate) trait PackedAttentionBackend: Backend {
 }
 
 /// Contiguous f32 values of a CPU tensor (a view when it already is contiguous).
-fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
+pub(super) fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
     if t.is_contiguous() {
         t
     } else {
@@ -104,9 +117,9 @@ fn contiguous(t: FloatTensor<Flex>) -> FloatTensor<Flex> {
     }
 }
 
-fn values(t: &FloatTensor<Flex>) -> &[f32] {
+pub(super) fn values(t: &FloatTensor<Flex>) -> &[f32] {
     t.as_slice::<f32>()
-        .expect("attention op tensors are contiguous f32 (checked by `host_training_applies`)")
+        .expect("training op tensors are contiguous f32 (checked by `host_training_applies`)")
 }
 
 fn shape3(t: &FloatTensor<Flex>) -> [usize; 3] {
@@ -114,7 +127,7 @@ fn shape3(t: &FloatTensor<Flex>) -> [usize; 3] {
     dims.try_into().expect("attention op inputs are [B, L, C]")
 }
 
-fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
+pub(super) fn tensor(values: Vec<f32>, shape: Vec<usize>) -> FloatTensor<Flex> {
     FloatTensor::<Flex>::from_data(TensorData::new(values, shape))
 }
 
@@ -194,8 +207,7 @@ impl<B: Backend + PackedAttentionBackend> Backward<B, 2> for PackedAttentionNode
     type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, PackedSpec);
 
     fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
-        #[cfg(test)]
-        BACKWARDS.with(|n| n.set(n.get() + 1));
+        count_backward();
         let [q_node, kv_node] = ops.parents;
         let grad = grads.consume::<B>(&ops.node);
         let (q, kv, weights, spec) = ops.state;
@@ -412,8 +424,7 @@ impl<B: Backend + BlockLocalAttentionBackend> Backward<B, 3> for BlockLocalNode 
     type State = ([FloatTensor<B>; 5], BlockLocalSpec);
 
     fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
-        #[cfg(test)]
-        BACKWARDS.with(|n| n.set(n.get() + 1));
+        count_backward();
         let grad = grads.consume::<B>(&ops.node);
         let ([q, k, v, mask, weights], spec) = ops.state;
         let (gq, gk, gv) = B::block_local_backward(q, k, v, mask, weights, grad, spec);
@@ -607,8 +618,7 @@ impl<B: Backend + LocalMhaBackend> Backward<B, 1> for LocalMhaNode {
     type State = ([FloatTensor<B>; 3], LocalMhaSpec);
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        #[cfg(test)]
-        BACKWARDS.with(|n| n.set(n.get() + 1));
+        count_backward();
         let grad = grads.consume::<B>(&ops.node);
         let ([qkv, mask, weights], spec) = ops.state;
         let [node] = ops.parents;
@@ -795,9 +805,9 @@ mod tests {
                 let kv_in = kv.clone().unwrap_or_else(|| q.clone());
                 reference(q.clone(), kv_in, at, bias(), mask)
             };
-            let before = BACKWARDS.with(Cell::get);
+            let before = backwards();
             let grads = (out.clone() * g.clone()).sum().backward();
-            assert_eq!(BACKWARDS.with(Cell::get) - before, usize::from(own));
+            assert_eq!(backwards() - before, usize::from(own));
             let gq = values(q.grad(&grads).unwrap());
             let gkv = kv.map(|kv| values(kv.grad(&grads).unwrap()));
             (values(out), gq, gkv)
@@ -944,9 +954,9 @@ mod tests {
             } else {
                 forward()
             };
-            let before = BACKWARDS.with(Cell::get);
+            let before = backwards();
             let grads = (out.clone() * g.clone()).sum().backward();
-            assert_eq!(BACKWARDS.with(Cell::get) - before, usize::from(!generic));
+            assert_eq!(backwards() - before, usize::from(!generic));
             vec![
                 values(out),
                 values(x.grad(&grads).unwrap()),

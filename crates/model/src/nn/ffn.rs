@@ -1,7 +1,7 @@
 //! Feed-forward blocks: GEGLU (model B), the ReLU MLP (model A), and their row-chunked
 //! evaluation.
 
-use super::{Dropout, Kernel, LayerNorm, Linear, kernel_for};
+use super::{Dropout, Kernel, LayerNorm, Linear, geglu_gate, host_training_applies, kernel_for};
 use crate::weights::{Named, ParamVisitor, join};
 use burn::module::Module;
 use burn::tensor::activation::{gelu, relu};
@@ -44,6 +44,8 @@ impl GegluFfn {
                 let mut av = crate::to_vec(a);
                 crate::host_math::geglu_in_place(&mut av, &crate::to_vec(g));
                 Tensor::<2>::from_data(TensorData::new(av, dims), &device)
+            } else if host_training_applies(&a) {
+                geglu_gate(a, g, drop)
             } else {
                 drop.apply(a * gelu(g))
             };

@@ -54,6 +54,9 @@ impl LayerNorm {
     }
     /// x: [..., D] -> [..., D]
     pub(crate) fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        if super::host_training_applies(&x) {
+            return super::layer_norm_train(x, self.g.val(), self.b.val(), self.eps);
+        }
         tmod::layer_norm(x, self.g.val(), Some(self.b.val()), self.eps)
     }
 }

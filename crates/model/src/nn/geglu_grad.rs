@@ -1,0 +1,263 @@
+//! Model B's GEGLU gating with its dropout, `a·gelu(g)·mask`, as one differentiable op on the
+//! CPU (a burn backend extension with a written-out backward, as [`super::attention_grad`]).
+//!
+//! Why: burn's decomposed form evaluates GELU with the scalar libm `erff`, records the product
+//! and the dropout as separate nodes, and its GELU backward is a chain of elementwise ops, each
+//! a pass over a `[rows, 2·D]` buffer; together ~10 % of a `tra-dec-b` training step. Here the
+//! forward is one vectorised pass ([`crate::host_math::geglu_into`]); the backward regenerates
+//! the dropout mask from its seed and computes both gradients in one more pass. The node keeps
+//! only `a` and `g`.
+
+use super::attention_grad::{contiguous, count_backward, tensor, values};
+use crate::dropout_mask::{DropMask, fill_keep_mask};
+use crate::host_math::{geglu_backward_into, geglu_into};
+use crate::nn::Dropout;
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::{
+    Autodiff, AutodiffBackend, Backend, Dispatch, Flex, TensorMetadata, backend_extension,
+    tensor::FloatTensor,
+};
+use burn::tensor::Tensor;
+use rayon::prelude::*;
+
+/// The op: forward `a·gelu(g)·mask` and its backward.
+#[backend_extension(Flex, Autodiff)]
+pub(crate) trait GegluBackend: Backend {
+    /// a, g: [R, F] -> [R, F]
+    fn geglu_gate(a: FloatTensor<Self>, g: FloatTensor<Self>, drop: Option<DropMask>)
+    -> FloatTensor<Self>;
+
+    /// (da, dg), each [R, F].
+    fn geglu_gate_backward(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+}
+
+/// Elements per parallel task; the dropout mask of a task is drawn in pieces of
+/// [`MASK_PIECE`] on the stack.
+const TASK: usize = 1 << 14;
+const MASK_PIECE: usize = 1 << 10;
+
+/// Multiply `out` (elements `first ..` of the whole tensor) by the keep mask of `drop`.
+fn apply_mask(drop: Option<DropMask>, first: usize, out: &mut [f32]) {
+    let Some(m) = drop else { return };
+    let mut mask = [0f32; MASK_PIECE];
+    for (p, piece) in out.chunks_mut(MASK_PIECE).enumerate() {
+        let mask = &mut mask[..piece.len()];
+        fill_keep_mask(m, first + p * MASK_PIECE, mask);
+        for (v, &k) in piece.iter_mut().zip(mask.iter()) {
+            *v *= k;
+        }
+    }
+}
+
+fn same_shape(a: &FloatTensor<Flex>, g: &FloatTensor<Flex>) -> Vec<usize> {
+    let shape = a.shape().to_vec();
+    assert_eq!(shape, g.shape().to_vec(), "GEGLU halves differ in shape");
+    shape
+}
+
+impl GegluBackend for Flex {
+    fn geglu_gate(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> FloatTensor<Self> {
+        let (a, g) = (contiguous(a), contiguous(g));
+        let shape = same_shape(&a, &g);
+        let (av, gv) = (values(&a), values(&g));
+        let mut out = vec![0f32; av.len()];
+        out.par_chunks_mut(TASK)
+            .zip(av.par_chunks(TASK).zip(gv.par_chunks(TASK)))
+            .enumerate()
+            .for_each(|(t, (out, (a, g)))| {
+                geglu_into(a, g, out);
+                apply_mask(drop, t * TASK, out);
+            });
+        tensor(out, shape)
+    }
+
+    fn geglu_gate_backward(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (a, g, grad) = (contiguous(a), contiguous(g), contiguous(grad));
+        let shape = same_shape(&a, &g);
+        let (av, gv, dy) = (values(&a), values(&g), values(&grad));
+        assert_eq!(dy.len(), av.len(), "GEGLU gradient length");
+        let (mut da, mut dg) = (vec![0f32; av.len()], vec![0f32; av.len()]);
+        da.par_chunks_mut(TASK)
+            .zip(dg.par_chunks_mut(TASK))
+            .zip(av.par_chunks(TASK).zip(gv.par_chunks(TASK)))
+            .zip(dy.par_chunks(TASK))
+            .enumerate()
+            .for_each(|(t, (((da, dg), (a, g)), dy))| {
+                // d(y·mask)/dy = mask: the incoming gradient is scaled first.
+                if drop.is_some() {
+                    let mut masked = dy.to_vec();
+                    apply_mask(drop, t * TASK, &mut masked);
+                    geglu_backward_into(a, g, &masked, da, dg);
+                } else {
+                    geglu_backward_into(a, g, dy, da, dg);
+                }
+            });
+        (tensor(da, shape.clone()), tensor(dg, shape))
+    }
+}
+
+/// The node autodiff records: its backward runs the inner backend's written-out backward.
+#[derive(Debug)]
+struct GegluNode;
+
+impl<B: Backend + GegluBackend> Backward<B, 2> for GegluNode {
+    /// a, g, the dropout mask.
+    type State = (FloatTensor<B>, FloatTensor<B>, Option<DropMask>);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        count_backward();
+        let grad = grads.consume::<B>(&ops.node);
+        let (a, g, drop) = ops.state;
+        let (da, dg) = B::geglu_gate_backward(a, g, grad, drop);
+        for (node, grad) in ops.parents.into_iter().zip([da, dg]) {
+            if let Some(node) = node {
+                grads.register::<B>(node.id, grad);
+            }
+        }
+    }
+}
+
+impl<B: Backend + GegluBackend, C: CheckpointStrategy> GegluBackend for Autodiff<B, C> {
+    fn geglu_gate(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> FloatTensor<Self> {
+        let nodes = [a.node(), g.node()];
+        let (a, g) = (a.into_primitive(), g.into_primitive());
+        match GegluNode.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let out = B::geglu_gate(a.clone(), g.clone(), drop);
+                prep.finish((a, g, drop), out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::geglu_gate(a, g, drop)),
+        }
+    }
+
+    fn geglu_gate_backward(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let (da, dg) = B::geglu_gate_backward(
+            a.into_primitive(),
+            g.into_primitive(),
+            grad.into_primitive(),
+            drop,
+        );
+        (
+            <Self as AutodiffBackend>::from_inner(da),
+            <Self as AutodiffBackend>::from_inner(dg),
+        )
+    }
+}
+
+/// `drop.apply(a · gelu(g))` for training on the CPU (check
+/// [`super::host_training_applies`]); the same mask as [`Dropout::apply`] from the same
+/// generator state.
+/// a, g: [R, F] -> [R, F]
+pub(crate) fn geglu_gate(a: Tensor<2>, g: Tensor<2>, drop: Dropout) -> Tensor<2> {
+    let mask = drop.mask(&a.device());
+    Tensor::from_dispatch(<Dispatch as GegluBackend>::geglu_gate(
+        a.into_dispatch(),
+        g.into_dispatch(),
+        mask,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::attention_grad::backwards;
+    use crate::nn::with_generic_autodiff;
+    use burn::tensor::TensorData;
+    use burn::tensor::activation::gelu;
+
+    fn leaf(values: Vec<f32>, shape: [usize; 2]) -> Tensor<2> {
+        Tensor::<2>::from_data(TensorData::new(values, shape), &crate::cpu().autodiff())
+            .require_grad()
+    }
+
+    fn vec_of(x: Tensor<2>) -> Vec<f32> {
+        x.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    /// (output, da, dg) of `loss = Σ w ⊙ gate(a, g)` for the op or burn's decomposed form.
+    fn run(shape: [usize; 2], drop: Dropout, seed: u64, ours: bool) -> [Vec<f32>; 3] {
+        let n = shape[0] * shape[1];
+        // Gates over the whole range, both tails included; a and the loss weights vary.
+        let gv: Vec<f32> = (0..n)
+            .map(|i| ((i as f32 * 0.37).sin() * 7.0) + if i % 11 == 0 { 9.5 } else { 0.0 })
+            .collect();
+        let av: Vec<f32> = (0..n).map(|i| (i as f32 * 0.91).cos() * 2.0).collect();
+        let wv: Vec<f32> = (0..n).map(|i| 0.5 + (i % 7) as f32 * 0.25).collect();
+        let (a, g) = (leaf(av, shape), leaf(gv, shape));
+        let w = Tensor::<2>::from_data(TensorData::new(wv, shape), &crate::cpu().autodiff());
+        let device = a.device();
+        device.seed(seed);
+        let out = if ours {
+            geglu_gate(a.clone(), g.clone(), drop)
+        } else {
+            with_generic_autodiff(|| drop.apply(a.clone() * gelu(g.clone())))
+        };
+        let grads = (out.clone() * w).sum().backward();
+        let da = a.grad(&grads).unwrap();
+        let dg = g.grad(&grads).unwrap();
+        [
+            vec_of(out),
+            da.into_data().try_to_vec().unwrap(),
+            dg.into_data().try_to_vec().unwrap(),
+        ]
+    }
+
+    #[test]
+    fn geglu_gate_matches_the_decomposed_form_with_and_without_dropout() {
+        let _section = crate::seeded_rng::exclusive();
+        // Shapes below one task, across task and mask-piece boundaries, and a single row.
+        for shape in [[3, 5], [37, 1000], [1, 2 * TASK + 17]] {
+            for (p, seed) in [(0.0, 1), (0.1, 2), (0.6, 3)] {
+                let drop = Dropout::new(p);
+                let before = backwards();
+                let got = run(shape, drop, seed, true);
+                assert_eq!(backwards() - before, 1, "the op's backward ran");
+                let want = run(shape, drop, seed, false);
+                assert_eq!(backwards() - before, 1, "the reference is decomposed");
+                for (k, what) in ["output", "da", "dg"].iter().enumerate() {
+                    for (i, (x, y)) in got[k].iter().zip(&want[k]).enumerate() {
+                        assert!(
+                            (x - y).abs() <= 1e-5 + 1e-5 * y.abs(),
+                            "{shape:?} p {p}: {what}[{i}] {x} vs reference {y}"
+                        );
+                    }
+                }
+                if p > 0.0 {
+                    // Dropout acted: a share p of the outputs (and of both gradients) is 0.
+                    let zeros = got[0].iter().filter(|&&v| v == 0.0).count() as f64;
+                    let n = got[0].len() as f64;
+                    assert!(
+                        (zeros / n - p).abs() < 0.05 + 5.0 * (p * (1.0 - p) / n).sqrt(),
+                        "{shape:?} p {p}: {zeros} of {n} dropped"
+                    );
+                }
+            }
+        }
+    }
+}
