@@ -956,7 +956,8 @@ mod tests {
             };
             let before = backwards();
             let grads = (out.clone() * g.clone()).sum().backward();
-            assert_eq!(backwards() - before, usize::from(!generic));
+            // Two ops: the attention and the pre-norm's LayerNorm.
+            assert_eq!(backwards() - before, 2 * usize::from(!generic));
             vec![
                 values(out),
                 values(x.grad(&grads).unwrap()),

@@ -176,6 +176,11 @@ impl<B: Backend + GegluBackend, C: CheckpointStrategy> GegluBackend for Autodiff
 /// a, g: [R, F] -> [R, F]
 pub(crate) fn geglu_gate(a: Tensor<2>, g: Tensor<2>, drop: Dropout) -> Tensor<2> {
     let mask = drop.mask(&a.device());
+    geglu_gate_masked(a, g, mask)
+}
+
+/// [`geglu_gate`] with the mask's generator given.
+fn geglu_gate_masked(a: Tensor<2>, g: Tensor<2>, mask: Option<DropMask>) -> Tensor<2> {
     Tensor::from_dispatch(<Dispatch as GegluBackend>::geglu_gate(
         a.into_dispatch(),
         g.into_dispatch(),
@@ -187,6 +192,7 @@ pub(crate) fn geglu_gate(a: Tensor<2>, g: Tensor<2>, drop: Dropout) -> Tensor<2>
 mod tests {
     use super::*;
     use crate::nn::attention_grad::backwards;
+    use crate::dropout_mask::keep_mask;
     use crate::nn::with_generic_autodiff;
     use burn::tensor::TensorData;
     use burn::tensor::activation::gelu;
@@ -200,8 +206,9 @@ mod tests {
         x.into_data().try_to_vec::<f32>().unwrap()
     }
 
-    /// (output, da, dg) of `loss = Σ w ⊙ gate(a, g)` for the op or burn's decomposed form.
-    fn run(shape: [usize; 2], drop: Dropout, seed: u64, ours: bool) -> [Vec<f32>; 3] {
+    /// (output, da, dg) of `loss = Σ w ⊙ gate(a, g)` for the op or burn's decomposed form,
+    /// which multiplies by the same mask (regenerated from its seed).
+    fn run(shape: [usize; 2], mask: Option<DropMask>, ours: bool) -> [Vec<f32>; 3] {
         let n = shape[0] * shape[1];
         // Gates over the whole range, both tails included; a and the loss weights vary.
         let gv: Vec<f32> = (0..n)
@@ -210,13 +217,21 @@ mod tests {
         let av: Vec<f32> = (0..n).map(|i| (i as f32 * 0.91).cos() * 2.0).collect();
         let wv: Vec<f32> = (0..n).map(|i| 0.5 + (i % 7) as f32 * 0.25).collect();
         let (a, g) = (leaf(av, shape), leaf(gv, shape));
-        let w = Tensor::<2>::from_data(TensorData::new(wv, shape), &crate::cpu().autodiff());
         let device = a.device();
-        device.seed(seed);
+        let w = Tensor::<2>::from_data(TensorData::new(wv, shape), &device);
         let out = if ours {
-            geglu_gate(a.clone(), g.clone(), drop)
+            geglu_gate_masked(a.clone(), g.clone(), mask)
         } else {
-            with_generic_autodiff(|| drop.apply(a.clone() * gelu(g.clone())))
+            with_generic_autodiff(|| {
+                let gated = a.clone() * gelu(g.clone());
+                match mask {
+                    Some(m) => {
+                        let values = keep_mask(m.seed, n, m.keep);
+                        gated * Tensor::from_data(TensorData::new(values, shape), &device)
+                    }
+                    None => gated,
+                }
+            })
         };
         let grads = (out.clone() * w).sum().backward();
         let da = a.grad(&grads).unwrap();
@@ -230,33 +245,31 @@ mod tests {
 
     #[test]
     fn geglu_gate_matches_the_decomposed_form_with_and_without_dropout() {
-        let _section = crate::seeded_rng::exclusive();
         // Shapes below one task, across task and mask-piece boundaries, and a single row.
         for shape in [[3, 5], [37, 1000], [1, 2 * TASK + 17]] {
-            for (p, seed) in [(0.0, 1), (0.1, 2), (0.6, 3)] {
-                let drop = Dropout::new(p);
+            for (keep, seed) in [(1.0, 0), (0.9, 2), (0.4, 3)] {
+                let mask = (keep < 1.0).then_some(DropMask { seed, keep });
                 let before = backwards();
-                let got = run(shape, drop, seed, true);
+                let got = run(shape, mask, true);
                 assert_eq!(backwards() - before, 1, "the op's backward ran");
-                let want = run(shape, drop, seed, false);
+                let want = run(shape, mask, false);
                 assert_eq!(backwards() - before, 1, "the reference is decomposed");
                 for (k, what) in ["output", "da", "dg"].iter().enumerate() {
                     for (i, (x, y)) in got[k].iter().zip(&want[k]).enumerate() {
                         assert!(
                             (x - y).abs() <= 1e-5 + 1e-5 * y.abs(),
-                            "{shape:?} p {p}: {what}[{i}] {x} vs reference {y}"
+                            "{shape:?} keep {keep}: {what}[{i}] {x} vs reference {y}"
                         );
                     }
                 }
-                if p > 0.0 {
-                    // Dropout acted: a share p of the outputs (and of both gradients) is 0.
-                    let zeros = got[0].iter().filter(|&&v| v == 0.0).count() as f64;
-                    let n = got[0].len() as f64;
-                    assert!(
-                        (zeros / n - p).abs() < 0.05 + 5.0 * (p * (1.0 - p) / n).sqrt(),
-                        "{shape:?} p {p}: {zeros} of {n} dropped"
-                    );
-                }
+                // Dropout acted: a share 1 - keep of the outputs is 0.
+                let zeros = got[0].iter().filter(|&&v| v == 0.0).count() as f64;
+                let n = got[0].len() as f64;
+                let p = 1.0 - keep;
+                assert!(
+                    (zeros / n - p).abs() < 0.05 + 5.0 * (p * keep / n).sqrt(),
+                    "{shape:?} keep {keep}: {zeros} of {n} dropped"
+                );
             }
         }
     }
