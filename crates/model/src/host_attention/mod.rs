@@ -588,9 +588,11 @@ enum BiasMode {
 
 /// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0; a NaN logit
 /// (skipped by the max reduction) turns into NaN in `exp` and so makes the whole row NaN.
-/// `EXACT`: libm's `expf` (the training kernels: the polynomial's ~2 ulp bias, harmless at
-/// inference, put a LayerNorm gradient norm of the `b-grads` fixture at 1.1e-4 against a 1e-4
-/// tolerance; with `expf`, 2.9e-5, as torch's own float32 error) instead of the polynomial.
+/// `EXACT`: libm's `expf` instead of the polynomial (the training kernels). The polynomial is
+/// as unbiased (mean −0.006 ulp, rms 0.32 against libm's 0.31), but the `b-grads` LayerNorm
+/// weight norms are at the edge of float32: over 12 one-ulp perturbations of the fixture
+/// weights their worst error reached 1.3e-4 with it (tolerance 1e-4), at most 7.2e-5 with
+/// `expf`.
 fn softmax_row<const EXACT: bool>(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
     #[cfg(target_arch = "x86_64")]
     {
