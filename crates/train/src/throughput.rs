@@ -71,6 +71,19 @@ pub struct ThroughputReport {
     pub agents_per_s: f64,
     /// Loss of the last timed step (finite, or the run fails).
     pub last_loss: f32,
+    /// Matmul FLOPs of one forward of the batch ([`model::bench::flops_a`] /
+    /// [`model::bench::flops_b`]; `None` for the baseline). A training step does about three
+    /// times as many (the backward computes two products per forward product).
+    pub forward_flops: Option<f64>,
+}
+
+impl ThroughputReport {
+    /// Training GFLOP/s: three forward passes' matmul FLOPs per median step, the rate that
+    /// compares variants of different cost per agent.
+    pub fn train_gflops_per_s(&self) -> Option<f64> {
+        self.forward_flops
+            .map(|f| 3.0 * f / 1e9 / (self.median_step_ms / 1e3))
+    }
 }
 
 impl std::fmt::Display for ThroughputReport {
@@ -93,7 +106,15 @@ impl std::fmt::Display for ThroughputReport {
             self.step_ms.len(),
             self.samples_per_s,
             self.agents_per_s,
-        )
+        )?;
+        if let (Some(flops), Some(rate)) = (self.forward_flops, self.train_gflops_per_s()) {
+            write!(
+                f,
+                ", {:.1} GFLOP per forward, ~{rate:.1} GFLOP/s (3 forwards per step)",
+                flops / 1e9
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -207,6 +228,24 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
         }
     }
     let median = model::bench::median(&step_ms);
+    let forward_flops = match (&config.model, &batch) {
+        (model::config::ModelConfig::A(c), Batch::A(b)) => {
+            Some(model::bench::flops_a(c, b.size, b.max_len))
+        }
+        (model::config::ModelConfig::B(c), Batch::B(b)) => {
+            // Per target: others [.., O, T], polylines [.., M, nodes], lights [.., T, L].
+            let targets = b.size * features::b::preprocess::N_TARGET;
+            let per_target = |len: usize, inner: usize| len / (targets * inner).max(1);
+            Some(model::bench::flops_b(
+                c,
+                targets,
+                per_target(b.other_valid.len(), c.history),
+                per_target(b.map_valid.len(), c.pl_nodes),
+                per_target(b.tl_valid.len(), c.history),
+            ))
+        }
+        _ => None,
+    };
     let agents_per_step = match &batch {
         Batch::A(b) => b.size,
         Batch::B(b) => b.size * features::b::preprocess::N_TARGET,
@@ -223,5 +262,6 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
         samples_per_s: cfg.batch_size as f64 / (median / 1e3),
         agents_per_s: agents_per_step as f64 / (median / 1e3),
         last_loss,
+        forward_flops,
     })
 }
