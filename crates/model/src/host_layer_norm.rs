@@ -42,7 +42,10 @@ pub(crate) const STATS: usize = 2;
 /// x, y: [R, D], gamma, beta: [D], stats: [R, 2]
 pub(crate) fn forward(x: &[f32], gamma: &[f32], beta: &[f32], eps: f32) -> (Vec<f32>, Vec<f32>) {
     let d = gamma.len();
-    assert!(d > 0 && beta.len() == d && x.len() % d == 0, "layer norm shapes");
+    assert!(
+        d > 0 && beta.len() == d && x.len() % d == 0,
+        "layer norm shapes"
+    );
     let rows = x.len() / d;
     let (mut y, mut stats) = (vec![0f32; x.len()], vec![0f32; rows * STATS]);
     y.par_chunks_mut(ROWS_PER_TASK * d)
@@ -175,13 +178,7 @@ mod tests {
     use super::*;
 
     /// The same formulas in f64: (y, dx, dγ, dβ).
-    fn reference(
-        x: &[f32],
-        gamma: &[f32],
-        beta: &[f32],
-        dy: &[f32],
-        eps: f64,
-    ) -> [Vec<f64>; 4] {
+    fn reference(x: &[f32], gamma: &[f32], beta: &[f32], dy: &[f32], eps: f64) -> [Vec<f64>; 4] {
         let d = gamma.len();
         let (mut y, mut dx) = (vec![], vec![]);
         let (mut dg, mut db) = (vec![0f64; d], vec![0f64; d]);
@@ -216,14 +213,9 @@ mod tests {
             let (y, stats) = forward(&x, &gamma, &beta, 1e-5);
             let (dx, dg, db) = backward(&x, &gamma, &stats, &dy);
             let want = reference(&x, &gamma, &beta, &dy, 1e-5);
-            for (k, (got, what)) in [
-                (&y, "y"),
-                (&dx, "dx"),
-                (&dg, "dgamma"),
-                (&db, "dbeta"),
-            ]
-            .into_iter()
-            .enumerate()
+            for (k, (got, what)) in [(&y, "y"), (&dx, "dx"), (&dg, "dgamma"), (&db, "dbeta")]
+                .into_iter()
+                .enumerate()
             {
                 let scale = want[k].iter().fold(1f64, |m, v| m.max(v.abs()));
                 for (i, (&g, &w)) in got.iter().zip(&want[k]).enumerate() {

@@ -258,4 +258,3 @@ fn model_b_training_check_catches_a_wrong_rotary_embedding() {
         "the full-gradient check missed it: {fails:?}"
     );
 }
-

@@ -5,8 +5,10 @@
 //! framing + CRC checks + protobuf decode + conversion into the scene model.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use prost::Message;
 use rayon::prelude::*;
 use scene::tfrecord::{Record, RecordReader};
+use scene::womd::{proto, scenario_from_proto};
 
 fn load(rel: &str) -> Option<Vec<u8>> {
     let path = testdata::shared_file(rel)?;
@@ -89,7 +91,10 @@ fn bench(c: &mut Criterion) {
         group.finish();
     }
     // The two Scenario decoders on the same bytes, one core: the hand decoder (`womd::wire`,
-    // what `decode_scenario` runs) against prost + conversion (its fallback).
+    // what `decode_scenario` runs) against prost + conversion (its fallback), and the prost
+    // path's parts: the framing and CRCs both pay, prost's decode into its generated structs,
+    // and the conversion of those into the scene model (the copies a leaner prost path could
+    // save at most).
     for (name, rel) in [
         (
             "decoders_637f",
@@ -98,10 +103,41 @@ fn bench(c: &mut Criterion) {
         ("decoders_ee51", "data/womd/womd_scenario_input.tfrecord"),
     ] {
         let Some(bytes) = load(rel) else { continue };
+        let path = std::path::Path::new("<bench>");
+        let messages: Vec<proto::Scenario> = RecordReader::new(path, bytes.as_slice())
+            .map(|r| proto::Scenario::decode(r.expect("frame").data.as_slice()).expect("decode"))
+            .collect();
         let mut group = c.benchmark_group(name);
         group.throughput(Throughput::Bytes(bytes.len() as u64));
         group.bench_function("wire", |b| b.iter(|| decode_all(&bytes)));
         group.bench_function("prost", |b| b.iter(|| decode_all_prost(&bytes)));
+        group.bench_function("framing + CRC only", |b| {
+            b.iter(|| {
+                RecordReader::new(path, bytes.as_slice())
+                    .map(|r| r.expect("frame").data.len())
+                    .sum::<usize>()
+            })
+        });
+        group.bench_function("prost decode only", |b| {
+            b.iter(|| {
+                RecordReader::new(path, bytes.as_slice())
+                    .map(|r| {
+                        proto::Scenario::decode(r.expect("frame").data.as_slice())
+                            .expect("decode")
+                            .tracks
+                            .len()
+                    })
+                    .sum::<usize>()
+            })
+        });
+        group.bench_function("conversion only", |b| {
+            b.iter(|| {
+                messages
+                    .iter()
+                    .map(|m| scenario_from_proto(m).expect("convert").tracks.len())
+                    .sum::<usize>()
+            })
+        });
         group.finish();
     }
 }

@@ -1,5 +1,6 @@
 //! Training throughput on CPU: one optimiser step (forward, MotionCNN NLL, backward, AdamW)
-//! of variant A on synthetic batches, for the `demo-small` preset and the paper-sized model.
+//! on synthetic batches: variant A at the `demo-small` and paper sizes, variant B (`tra-dec-b`)
+//! at 2 scenes × 8 targets (the batches of the side-by-side torch timings).
 //! Criterion reports elements/s = training samples/s.
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
@@ -41,7 +42,7 @@ fn bench_preset(c: &mut Criterion, name: &str, batch: usize) {
 fn benches(c: &mut Criterion) {
     bench_preset(c, "demo-small", 16);
     bench_preset(c, "paper-a", 8);
-    bench_preset(c, "tra-dec-b", 1);
+    bench_preset(c, "tra-dec-b", 2);
 }
 
 criterion_group!(train_benches, benches);

@@ -27,8 +27,11 @@ use rayon::prelude::*;
 #[backend_extension(Flex, Autodiff)]
 pub(crate) trait GegluBackend: Backend {
     /// a, g: [R, F] -> [R, F]
-    fn geglu_gate(a: FloatTensor<Self>, g: FloatTensor<Self>, drop: Option<DropMask>)
-    -> FloatTensor<Self>;
+    fn geglu_gate(
+        a: FloatTensor<Self>,
+        g: FloatTensor<Self>,
+        drop: Option<DropMask>,
+    ) -> FloatTensor<Self>;
 
     /// (da, dg), each [R, F].
     fn geglu_gate_backward(
@@ -191,8 +194,8 @@ fn geglu_gate_masked(a: Tensor<2>, g: Tensor<2>, mask: Option<DropMask>) -> Tens
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::nn::attention_grad::backwards;
     use crate::dropout_mask::keep_mask;
+    use crate::nn::attention_grad::backwards;
     use crate::nn::with_generic_autodiff;
     use burn::tensor::TensorData;
     use burn::tensor::activation::gelu;

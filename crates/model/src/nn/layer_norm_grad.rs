@@ -97,7 +97,11 @@ impl<B: Backend + LayerNormBackend, C: CheckpointStrategy> LayerNormBackend for 
         eps: f64,
     ) -> (FloatTensor<Self>, FloatTensor<Self>) {
         let nodes = [x.node(), gamma.node(), beta.node()];
-        let (x, gamma, beta) = (x.into_primitive(), gamma.into_primitive(), beta.into_primitive());
+        let (x, gamma, beta) = (
+            x.into_primitive(),
+            gamma.into_primitive(),
+            beta.into_primitive(),
+        );
         match LayerNormNode.prepare::<C>(nodes).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
                 let (y, stats) = B::layer_norm_with_stats(x.clone(), gamma.clone(), beta, eps);
@@ -106,10 +110,7 @@ impl<B: Backend + LayerNormBackend, C: CheckpointStrategy> LayerNormBackend for 
             }
             OpsKind::UnTracked(prep) => {
                 let (y, stats) = B::layer_norm_with_stats(x, gamma, beta, eps);
-                (
-                    prep.finish(y),
-                    <Self as AutodiffBackend>::from_inner(stats),
-                )
+                (prep.finish(y), <Self as AutodiffBackend>::from_inner(stats))
             }
         }
     }
@@ -175,14 +176,10 @@ mod tests {
         let mut norm = LayerNorm::new(d, 1e-5, &device);
         let gv: Vec<f32> = (0..d).map(|j| 0.7 + 0.05 * j as f32).collect();
         let bv: Vec<f32> = (0..d).map(|j| 0.1 - 0.02 * j as f32).collect();
-        norm.g = burn::module::Param::from_tensor(Tensor::from_data(
-            TensorData::new(gv, [d]),
-            &device,
-        ));
-        norm.b = burn::module::Param::from_tensor(Tensor::from_data(
-            TensorData::new(bv, [d]),
-            &device,
-        ));
+        norm.g =
+            burn::module::Param::from_tensor(Tensor::from_data(TensorData::new(gv, [d]), &device));
+        norm.b =
+            burn::module::Param::from_tensor(Tensor::from_data(TensorData::new(bv, [d]), &device));
         // Rows with offsets far from 0 and one constant row (σ = 0, only eps keeps it finite).
         let xv: Vec<f32> = (0..n)
             .map(|i| {
