@@ -43,7 +43,7 @@ pub(crate) const STATS: usize = 2;
 pub(crate) fn forward(x: &[f32], gamma: &[f32], beta: &[f32], eps: f32) -> (Vec<f32>, Vec<f32>) {
     let d = gamma.len();
     assert!(
-        d > 0 && beta.len() == d && x.len() % d == 0,
+        d > 0 && beta.len() == d && x.len().is_multiple_of(d),
         "layer norm shapes"
     );
     let rows = x.len() / d;
@@ -103,7 +103,10 @@ pub(crate) fn backward(
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let d = gamma.len();
     assert!(
-        d > 0 && x.len() % d == 0 && dy.len() == x.len() && stats.len() == x.len() / d * STATS,
+        d > 0
+            && x.len().is_multiple_of(d)
+            && dy.len() == x.len()
+            && stats.len() == x.len() / d * STATS,
         "layer norm gradient shapes"
     );
     let mut dx = vec![0f32; x.len()];
