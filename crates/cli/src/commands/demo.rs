@@ -28,7 +28,7 @@ pub struct Args {
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Training steps (default: the preset's `limits.max_steps`, 3000 for variant A and 700
-    /// for B: about 4.5 and 5.5 minutes on a 2-core VM); the cosine schedule's `t_max` follows
+    /// for B: about 3.5 and 4 minutes on a 2-core VM); the cosine schedule's `t_max` follows
     /// unless `--set schedule.t_max=...` is given.
     #[arg(long)]
     pub steps: Option<u64>,
