@@ -63,32 +63,22 @@ vectorised! {
         eps: f32,
         y: &mut [f32],
         stats: &mut [f32],
-    ) => forward_rows_portable
-}
-
-#[inline(always)]
-fn forward_rows_portable(
-    x: &[f32],
-    gamma: &[f32],
-    beta: &[f32],
-    eps: f32,
-    y: &mut [f32],
-    stats: &mut [f32],
-) {
-    let d = gamma.len();
-    for ((x, y), st) in x
-        .chunks_exact(d)
-        .zip(y.chunks_exact_mut(d))
-        .zip(stats.chunks_exact_mut(STATS))
-    {
-        let mean = lane_sum(d, |j| x[j]) / d as f32;
-        let var = lane_sum(d, |j| (x[j] - mean) * (x[j] - mean)) / d as f32;
-        let rstd = 1.0 / (var + eps).sqrt();
-        for j in 0..d {
-            y[j] = (x[j] - mean) * rstd * gamma[j] + beta[j];
+    ) {
+        let d = gamma.len();
+        for ((x, y), st) in x
+            .chunks_exact(d)
+            .zip(y.chunks_exact_mut(d))
+            .zip(stats.chunks_exact_mut(STATS))
+        {
+            let mean = lane_sum(d, |j| x[j]) / d as f32;
+            let var = lane_sum(d, |j| (x[j] - mean) * (x[j] - mean)) / d as f32;
+            let rstd = 1.0 / (var + eps).sqrt();
+            for j in 0..d {
+                y[j] = (x[j] - mean) * rstd * gamma[j] + beta[j];
+            }
+            st[0] = mean;
+            st[1] = rstd;
         }
-        st[0] = mean;
-        st[1] = rstd;
     }
 }
 
@@ -142,36 +132,26 @@ vectorised! {
         dy: &[f32],
         dx: &mut [f32],
         sums: &mut [f64],
-    ) => backward_rows_portable
-}
-
-#[inline(always)]
-fn backward_rows_portable(
-    x: &[f32],
-    gamma: &[f32],
-    stats: &[f32],
-    dy: &[f32],
-    dx: &mut [f32],
-    sums: &mut [f64],
-) {
-    let d = gamma.len();
-    let (dgamma, dbeta) = sums.split_at_mut(d);
-    let inv_d = 1.0 / d as f32;
-    for (((x, dy), dx), st) in x
-        .chunks_exact(d)
-        .zip(dy.chunks_exact(d))
-        .zip(dx.chunks_exact_mut(d))
-        .zip(stats.chunks_exact(STATS))
-    {
-        let (mean, rstd) = (st[0], st[1]);
-        let xhat = |j: usize| (x[j] - mean) * rstd;
-        let mean_g = lane_sum(d, |j| dy[j] * gamma[j]) * inv_d;
-        let mean_gx = lane_sum(d, |j| dy[j] * gamma[j] * xhat(j)) * inv_d;
-        for j in 0..d {
-            let xh = xhat(j);
-            dx[j] = rstd * (dy[j] * gamma[j] - mean_g - xh * mean_gx);
-            dgamma[j] += (dy[j] * xh) as f64;
-            dbeta[j] += dy[j] as f64;
+    ) {
+        let d = gamma.len();
+        let (dgamma, dbeta) = sums.split_at_mut(d);
+        let inv_d = 1.0 / d as f32;
+        for (((x, dy), dx), st) in x
+            .chunks_exact(d)
+            .zip(dy.chunks_exact(d))
+            .zip(dx.chunks_exact_mut(d))
+            .zip(stats.chunks_exact(STATS))
+        {
+            let (mean, rstd) = (st[0], st[1]);
+            let xhat = |j: usize| (x[j] - mean) * rstd;
+            let mean_g = lane_sum(d, |j| dy[j] * gamma[j]) * inv_d;
+            let mean_gx = lane_sum(d, |j| dy[j] * gamma[j] * xhat(j)) * inv_d;
+            for j in 0..d {
+                let xh = xhat(j);
+                dx[j] = rstd * (dy[j] * gamma[j] - mean_g - xh * mean_gx);
+                dgamma[j] += (dy[j] * xh) as f64;
+                dbeta[j] += dy[j] as f64;
+            }
         }
     }
 }

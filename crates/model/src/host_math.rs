@@ -10,27 +10,31 @@
 //! run-time CPU check.
 #![allow(unsafe_code)]
 
-/// `$vis fn $name(args)` that runs `$body` (an `#[inline(always)]` function of the same
-/// arguments) compiled for AVX-512 or AVX2 + FMA when the CPU has them (checked at run time),
-/// else as portable code: the way the kernels of this crate get vectorised for the machine
-/// they run on without a `-C target-cpu` build.
+/// `$vis fn $name(args) { body }` whose body is compiled three times, for AVX-512, for AVX2 +
+/// FMA and as portable code, and run in the best form the CPU has (checked at run time): the
+/// way the kernels of this crate get vectorised for the machine they run on without a
+/// `-C target-cpu` build. The body is an `#[inline(always)]` function inlined into each
+/// `#[target_feature]` wrapper; the arguments are copied to each, so they are references or
+/// `Copy` values, and nothing is returned.
 macro_rules! vectorised {
-    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) => $body:ident) => {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
         $(#[$meta])*
         $vis fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn portable($($arg: $ty),*) $body
             #[cfg(target_arch = "x86_64")]
             {
                 /// # Safety
                 /// The CPU must support AVX-512F, AVX2 and FMA.
                 #[target_feature(enable = "avx512f,avx2,fma")]
                 unsafe fn avx512($($arg: $ty),*) {
-                    $body($($arg),*)
+                    portable($($arg),*)
                 }
                 /// # Safety
                 /// The CPU must support AVX2 and FMA.
                 #[target_feature(enable = "avx2,fma")]
                 unsafe fn avx2($($arg: $ty),*) {
-                    $body($($arg),*)
+                    portable($($arg),*)
                 }
                 if std::arch::is_x86_feature_detected!("avx512f") {
                     // SAFETY: the CPU supports the enabled features (checked just above).
@@ -43,7 +47,7 @@ macro_rules! vectorised {
                     return unsafe { avx2($($arg),*) };
                 }
             }
-            $body($($arg),*)
+            portable($($arg),*)
         }
     };
 }
@@ -145,17 +149,14 @@ fn gelu_with_slope(x: f32) -> (f32, f32) {
 vectorised! {
     /// `out[i] = a[i]·gelu(g[i])` (GEGLU gating, the training forward); the slices have one
     /// length.
-    pub(crate) fn geglu_into(a: &[f32], g: &[f32], out: &mut [f32]) => geglu_into_portable
-}
-
-#[inline(always)]
-fn geglu_into_portable(a: &[f32], g: &[f32], out: &mut [f32]) {
-    assert!(
-        a.len() == g.len() && a.len() == out.len(),
-        "GEGLU halves differ in length"
-    );
-    for ((o, &x), &y) in out.iter_mut().zip(a).zip(g) {
-        *o = x * gelu(y);
+    pub(crate) fn geglu_into(a: &[f32], g: &[f32], out: &mut [f32]) {
+        assert!(
+            a.len() == g.len() && a.len() == out.len(),
+            "GEGLU halves differ in length"
+        );
+        for ((o, &x), &y) in out.iter_mut().zip(a).zip(g) {
+            *o = x * gelu(y);
+        }
     }
 }
 
@@ -168,37 +169,27 @@ vectorised! {
         dy: &[f32],
         da: &mut [f32],
         dg: &mut [f32],
-    ) => geglu_backward_portable
-}
-
-#[inline(always)]
-fn geglu_backward_portable(a: &[f32], g: &[f32], dy: &[f32], da: &mut [f32], dg: &mut [f32]) {
-    let n = a.len();
-    assert!(
-        g.len() == n && dy.len() == n && da.len() == n && dg.len() == n,
-        "GEGLU gradient buffers differ in length"
-    );
-    for (((&x, &y), &d), (ga, gg)) in a.iter().zip(g).zip(dy).zip(da.iter_mut().zip(dg)) {
-        let (value, slope) = gelu_with_slope(y);
-        *ga = d * value;
-        *gg = d * x * slope;
+    ) {
+        let n = a.len();
+        assert!(
+            g.len() == n && dy.len() == n && da.len() == n && dg.len() == n,
+            "GEGLU gradient buffers differ in length"
+        );
+        for (((&x, &y), &d), (ga, gg)) in a.iter().zip(g).zip(dy).zip(da.iter_mut().zip(dg)) {
+            let (value, slope) = gelu_with_slope(y);
+            *ga = d * value;
+            *gg = d * x * slope;
+        }
     }
 }
 
-/// In place: `a[i] *= gelu(g[i])` (the GEGLU gating of model B's feed-forward).
-pub(crate) fn geglu_in_place(a: &mut [f32], g: &[f32]) {
-    assert_eq!(a.len(), g.len(), "GEGLU halves differ in length");
-    geglu_vectorised(a, g);
-}
-
 vectorised! {
-    fn geglu_vectorised(a: &mut [f32], g: &[f32]) => geglu_portable
-}
-
-#[inline(always)]
-fn geglu_portable(a: &mut [f32], g: &[f32]) {
-    for (x, &y) in a.iter_mut().zip(g) {
-        *x *= gelu(y);
+    /// In place: `a[i] *= gelu(g[i])` (the GEGLU gating of model B's feed-forward).
+    pub(crate) fn geglu_in_place(a: &mut [f32], g: &[f32]) {
+        assert_eq!(a.len(), g.len(), "GEGLU halves differ in length");
+        for (x, &y) in a.iter_mut().zip(g) {
+            *x *= gelu(y);
+        }
     }
 }
 
