@@ -10,8 +10,8 @@
 //! run-time CPU check.
 #![allow(unsafe_code)]
 
-/// `$vis fn $name(args) { body }` whose body is compiled three times, for AVX-512, for AVX2 +
-/// FMA and as portable code, and run in the best form the CPU has (checked at run time): the
+/// `$vis fn $name(args) { body }` whose body is compiled three times, for AVX-512 (F and DQ:
+/// DQ has the 64-bit multiply the dropout generator needs), for AVX2 + FMA and as portable code, and run in the best form the CPU has (checked at run time): the
 /// way the kernels of this crate get vectorised for the machine they run on without a
 /// `-C target-cpu` build. The body is an `#[inline(always)]` function inlined into each
 /// `#[target_feature]` wrapper; the arguments are copied to each, so they are references or
@@ -25,8 +25,8 @@ macro_rules! vectorised {
             #[cfg(target_arch = "x86_64")]
             {
                 /// # Safety
-                /// The CPU must support AVX-512F, AVX2 and FMA.
-                #[target_feature(enable = "avx512f,avx2,fma")]
+                /// The CPU must support AVX-512F/DQ, AVX2 and FMA.
+                #[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
                 unsafe fn avx512($($arg: $ty),*) {
                     portable($($arg),*)
                 }
@@ -36,7 +36,9 @@ macro_rules! vectorised {
                 unsafe fn avx2($($arg: $ty),*) {
                     portable($($arg),*)
                 }
-                if std::arch::is_x86_feature_detected!("avx512f") {
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                {
                     // SAFETY: the CPU supports the enabled features (checked just above).
                     return unsafe { avx512($($arg),*) };
                 }
