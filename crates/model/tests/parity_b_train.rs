@@ -258,3 +258,46 @@ fn model_b_training_check_catches_a_wrong_rotary_embedding() {
         "the full-gradient check missed it: {fails:?}"
     );
 }
+
+/// Float32 robustness of the whole training step: every float weight perturbed by up to one
+/// ulp (x·(1 + u·2ε), u uniform in ±1/2; 11 seeds) must still pass every check. A few of the
+/// fixture's gradient norms (LayerNorm weights of the decoder's anchor transformer, ~0.03
+/// beside neighbours of 50-2500) sit near float32's limit: with an f32 row sum in the softmax
+/// backward, three of these 11 perturbations failed the 1e-4 tolerance. About 75 s, so it runs
+/// on demand: `cargo test --release -p model --test parity_b_train -- --ignored`.
+#[test]
+#[ignore = "75 s; run when changing a training kernel"]
+fn model_b_training_step_passes_under_one_ulp_weight_perturbations() {
+    testdata::require_shared!("fixtures/model/b-grads.safetensors");
+    let mut failed = Vec::new();
+    for seed in 1..=11u64 {
+        let Some((m, x, inputs, want)) = setup(|w| {
+            let mut state = seed;
+            for (name, t) in w.tensors.iter_mut() {
+                // The rotary frequencies are buffers the reference computes, not weights.
+                if name.contains("inv_freq") || !matches!(t.data, model::HostData::F32(_)) {
+                    continue;
+                }
+                let perturbed: Vec<f32> = t
+                    .to_f32()
+                    .iter()
+                    .map(|&v| {
+                        state = state
+                            .wrapping_mul(6_364_136_223_846_793_005)
+                            .wrapping_add(1_442_695_040_888_963_407);
+                        let u = (state >> 40) as f32 / (1u64 << 24) as f32 - 0.5;
+                        v * (1.0 + u * 2.0 * f32::EPSILON)
+                    })
+                    .collect();
+                *t = model::HostTensor::f32(t.shape.clone(), perturbed);
+            }
+        }) else {
+            return;
+        };
+        let fails = check_training_step(&m, &x, &inputs, &want);
+        if !fails.is_empty() {
+            failed.push(format!("seed {seed}: {}", fails.join("; ")));
+        }
+    }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
