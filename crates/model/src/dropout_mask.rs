@@ -51,28 +51,36 @@ pub(crate) fn keep_mask(seed: u64, n: usize, keep: f64) -> Vec<f32> {
 pub(crate) fn fill_keep_mask(m: DropMask, first: usize, out: &mut [f32]) {
     let threshold = (m.keep.clamp(0.0, 1.0) * 65_536.0).round() as u64;
     let scale = (1.0 / m.keep) as f32;
-    let draw = |j: usize| splitmix64(m.seed.wrapping_add((j as u64).wrapping_mul(DRAW_STRIDE)));
-    let value = |r: u64, lane: usize| {
-        if (r >> (16 * lane)) & 0xFFFF < threshold {
-            scale
-        } else {
-            0.0
-        }
-    };
-    // The head up to the next multiple of 4, then whole draws.
+    // The head up to the next multiple of 4, then whole draws, then the tail of one draw.
     let lead = ((4 - first % 4) % 4).min(out.len());
     let (head, body) = out.split_at_mut(lead);
     for (k, v) in head.iter_mut().enumerate() {
         let i = first + k;
-        *v = value(draw(i / 4), i % 4);
+        *v = lane_value(draw(m.seed, i / 4), i % 4, threshold, scale);
     }
     let start = (first + lead) / 4;
     let whole = body.len() / 4 * 4;
     let (quads, tail) = body.split_at_mut(whole);
     whole_draws(m.seed, start, threshold, scale, quads);
-    let r = draw(start + whole / 4);
+    let r = draw(m.seed, start + whole / 4);
     for (lane, v) in tail.iter_mut().enumerate() {
-        *v = value(r, lane);
+        *v = lane_value(r, lane, threshold, scale);
+    }
+}
+
+/// Draw `j` of the generator seeded with `seed`.
+#[inline(always)]
+fn draw(seed: u64, j: usize) -> u64 {
+    splitmix64(seed.wrapping_add((j as u64).wrapping_mul(DRAW_STRIDE)))
+}
+
+/// The mask value of 16-bit lane `lane` of draw `r`.
+#[inline(always)]
+fn lane_value(r: u64, lane: usize, threshold: u64, scale: f32) -> f32 {
+    if (r >> (16 * lane)) & 0xFFFF < threshold {
+        scale
+    } else {
+        0.0
     }
 }
 
@@ -80,16 +88,27 @@ vectorised! {
     /// `out` (a multiple of 4 long) from draws `start ..`: the body of [`fill_keep_mask`].
     fn whole_draws(seed: u64, start: usize, threshold: u64, scale: f32, out: &mut [f32]) {
         for (j, quad) in out.chunks_exact_mut(4).enumerate() {
-            let r = splitmix64(
-                seed.wrapping_add(((start + j) as u64).wrapping_mul(DRAW_STRIDE)),
-            );
+            let r = draw(seed, start + j);
             for (lane, v) in quad.iter_mut().enumerate() {
-                *v = if (r >> (16 * lane)) & 0xFFFF < threshold {
-                    scale
-                } else {
-                    0.0
-                };
+                *v = lane_value(r, lane, threshold, scale);
             }
+        }
+    }
+}
+
+/// Elements needed on the stack by [`apply_keep_mask`] at a time.
+const MASK_PIECE: usize = 1 << 10;
+
+/// In place: `out *= ` elements `first .. first + out.len()` of `m`'s mask (no-op for `None`),
+/// drawn piece by piece on the stack instead of materialising the mask.
+pub(crate) fn apply_keep_mask(m: Option<DropMask>, first: usize, out: &mut [f32]) {
+    let Some(m) = m else { return };
+    let mut mask = [0f32; MASK_PIECE];
+    for (p, piece) in out.chunks_mut(MASK_PIECE).enumerate() {
+        let mask = &mut mask[..piece.len()];
+        fill_keep_mask(m, first + p * MASK_PIECE, mask);
+        for (v, &k) in piece.iter_mut().zip(mask.iter()) {
+            *v *= k;
         }
     }
 }
@@ -142,6 +161,21 @@ mod tests {
                 assert_eq!(part, &want[first..], "seed {seed} from {first}");
             }
         }
+    }
+
+    #[test]
+    fn applying_a_mask_window_multiplies_by_it() {
+        let m = DropMask { seed: 9, keep: 0.6 };
+        let n = 3 * MASK_PIECE + 7;
+        let whole = keep_mask(m.seed, n + 5, m.keep);
+        let mut x: Vec<f32> = (0..n).map(|i| 1.0 + i as f32).collect();
+        apply_keep_mask(Some(m), 5, &mut x);
+        for (i, v) in x.iter().enumerate() {
+            assert_eq!(*v, (1.0 + i as f32) * whole[5 + i], "element {i}");
+        }
+        let mut y = vec![2.0f32; 10];
+        apply_keep_mask(None, 0, &mut y);
+        assert_eq!(y, vec![2.0; 10]);
     }
 
     #[test]

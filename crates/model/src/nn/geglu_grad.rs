@@ -9,7 +9,7 @@
 //! only `a` and `g`.
 
 use super::attention_grad::{contiguous, count_backward, tensor, values};
-use crate::dropout_mask::{DropMask, fill_keep_mask};
+use crate::dropout_mask::{DropMask, apply_keep_mask};
 use crate::host_math::{geglu_backward_into, geglu_into};
 use crate::nn::Dropout;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -42,23 +42,8 @@ pub(crate) trait GegluBackend: Backend {
     ) -> (FloatTensor<Self>, FloatTensor<Self>);
 }
 
-/// Elements per parallel task; the dropout mask of a task is drawn in pieces of
-/// [`MASK_PIECE`] on the stack.
+/// Elements per parallel task.
 const TASK: usize = 1 << 14;
-const MASK_PIECE: usize = 1 << 10;
-
-/// Multiply `out` (elements `first ..` of the whole tensor) by the keep mask of `drop`.
-fn apply_mask(drop: Option<DropMask>, first: usize, out: &mut [f32]) {
-    let Some(m) = drop else { return };
-    let mut mask = [0f32; MASK_PIECE];
-    for (p, piece) in out.chunks_mut(MASK_PIECE).enumerate() {
-        let mask = &mut mask[..piece.len()];
-        fill_keep_mask(m, first + p * MASK_PIECE, mask);
-        for (v, &k) in piece.iter_mut().zip(mask.iter()) {
-            *v *= k;
-        }
-    }
-}
 
 fn same_shape(a: &FloatTensor<Flex>, g: &FloatTensor<Flex>) -> Vec<usize> {
     let shape = a.shape().to_vec();
@@ -81,7 +66,7 @@ impl GegluBackend for Flex {
             .enumerate()
             .for_each(|(t, (out, (a, g)))| {
                 geglu_into(a, g, out);
-                apply_mask(drop, t * TASK, out);
+                apply_keep_mask(drop, t * TASK, out);
             });
         tensor(out, shape)
     }
@@ -106,7 +91,7 @@ impl GegluBackend for Flex {
                 // d(y·mask)/dy = mask: the incoming gradient is scaled first.
                 if drop.is_some() {
                     let mut masked = dy.to_vec();
-                    apply_mask(drop, t * TASK, &mut masked);
+                    apply_keep_mask(drop, t * TASK, &mut masked);
                     geglu_backward_into(a, g, &masked, da, dg);
                 } else {
                     geglu_backward_into(a, g, dy, da, dg);
