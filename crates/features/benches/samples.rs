@@ -123,7 +123,7 @@ fn bench(c: &mut Criterion) {
 
     // Variant B per phase on one core, each on the previous phase's output prepared outside
     // the timed loop: decode (record -> Scenario), pack (Scenario -> PackedScene), preprocess
-    // (PackedScene -> BInputs). The three add up to `variant_b/one_core` per scene.
+    // (PackedScene -> one-scene BBatch). The three add up to `variant_b/one_core` per scene.
     let scenes: Vec<_> = recs
         .iter()
         .map(|r| scenario(r.1, &r.0, &r.2).expect("scenario"))

@@ -30,7 +30,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let t2 = Instant::now();
             let inputs = preprocess(&packed, &PreprocessOptions::default());
             let t3 = Instant::now();
-            let bytes = inputs.to_tensor_file().to_bytes(&path)?;
+            let bytes = inputs.scene_file(0).to_bytes(&path)?;
             let t4 = Instant::now();
             std::hint::black_box(bytes);
             d.push((t1 - t0).as_secs_f64() * 1e3);

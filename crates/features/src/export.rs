@@ -110,7 +110,7 @@ fn safe_name(id: &str) -> String {
 /// `tf.Example`s converted with `ExampleScene::to_scenario`; detected per shard), writes
 /// `out_dir/<scenario_id>.packed.safetensors` (README 3.1) and
 /// `out_dir/<scenario_id>.inputs.safetensors` (README 3.2, plus the model's forward names, see
-/// [`crate::b::preprocess::BInputs::to_tensor_file`]). One "sample" is one scene (8 targets).
+/// [`crate::b::batch::BBatch::scene_file`]). One "sample" is one scene (8 targets).
 pub fn write_features_b(
     input: &Path,
     out_dir: &Path,
@@ -150,7 +150,7 @@ pub fn write_features_b_shard(
             let p = out_dir.join(format!("{name}.packed.safetensors"));
             packed.to_tensor_file().write(&p)?;
             let q = out_dir.join(format!("{name}.inputs.safetensors"));
-            inputs.to_tensor_file().write(&q)?;
+            inputs.scene_file(0).write(&q)?;
             summary.files.push(p);
             summary.files.push(q);
             summary.samples += 1;

@@ -28,11 +28,13 @@ use scene::tfrecord::{Record, RecordReader};
 
 use crate::a::example::{FUTURE_STEPS, HISTORY_STEPS};
 use crate::a::sample::{AOptions, ASample, a_samples};
+use crate::b::batch::BBatch;
 use crate::b::pack::{PackOptions, SceneJitter, pack_scenario};
-use crate::b::preprocess::{BInputs, HistoryDropout, PreprocessOptions, preprocess};
+use crate::b::preprocess::{HistoryDropout, PreprocessOptions, preprocess};
 use crate::error::{FeatureError, Result};
 use crate::rng::Rng;
 pub use crate::source::RecordKind;
+use crate::tensor::take_rows;
 
 /// Configuration of [`ABatchStream`].
 #[derive(Debug, Clone)]
@@ -108,12 +110,6 @@ pub struct ABatch {
     pub scenario_id: Vec<String>,
     /// `[B]` WOMD object id of each sample's target agent.
     pub object_id: Vec<i64>,
-}
-
-/// Rows `r` of a row-major array of `n` rows.
-fn take_rows<T: Clone>(v: &[T], n: usize, r: &Range<usize>) -> Vec<T> {
-    let stride = v.len() / n.max(1);
-    v[r.start * stride..r.end * stride].to_vec()
 }
 
 impl ABatch {
@@ -505,162 +501,12 @@ impl BStreamConfig {
     }
 }
 
-/// A batch of variant-B scenes: S scenes x 8 targets, row-major arrays; shapes in the field
-/// docs (the model's forward names without the `input/` prefix).
-#[derive(Debug, Clone, PartialEq)]
-pub struct BBatch {
-    /// S (scenes).
-    pub size: usize,
-    /// `[S, 8, 11]`.
-    pub target_valid: Vec<bool>,
-    /// `[S, 8, 3]`.
-    pub target_type: Vec<bool>,
-    /// `[S, 8, 11, 26]`.
-    pub target_attr: Vec<f32>,
-    /// `[S, 8, 48, 11]`.
-    pub other_valid: Vec<bool>,
-    /// `[S, 8, 48, 11, 26]`.
-    pub other_attr: Vec<f32>,
-    /// `[S, 8, 128, 20]`.
-    pub map_valid: Vec<bool>,
-    /// `[S, 8, 128, 20, 38]`.
-    pub map_attr: Vec<f32>,
-    /// `[S, 8, 11, 24]`.
-    pub tl_valid: Vec<bool>,
-    /// `[S, 8, 11, 24, 23]`.
-    pub tl_attr: Vec<f32>,
-    /// `[S, 8, 2]` target position (scene frame).
-    pub ref_pos: Vec<f32>,
-    /// `[S, 8, 2, 2]` target rotation.
-    pub ref_rot: Vec<f32>,
-    /// `[S, 8]` target slot of 64.
-    pub ref_idx: Vec<i64>,
-    /// `[S, 8, 3]`.
-    pub ref_role: Vec<bool>,
-    /// `[S, 8, 3]`.
-    pub ref_type: Vec<bool>,
-    /// `[S, 8, 80]`.
-    pub gt_valid: Vec<bool>,
-    /// `[S, 8, 80, 2]` target frame.
-    pub gt_pos: Vec<f32>,
-    /// `[S, 8, 80, 2]`.
-    pub gt_vel: Vec<f32>,
-    /// `[S, 8, 80]`.
-    pub gt_spd: Vec<f32>,
-    /// `[S, 8, 80]`.
-    pub gt_yaw_bbox: Vec<f32>,
-    /// `[S, 8, 8]`.
-    pub gt_cmd: Vec<bool>,
-    /// `[S, 2]` scene-frame origin in the world.
-    pub scenario_center: Vec<f32>,
-    /// `[S]` scene-frame yaw.
-    pub scenario_yaw: Vec<f32>,
-    /// `[S]`.
-    pub scenario_id: Vec<String>,
-    /// `[S, 8]` WOMD object id of each target (-1: an empty slot chosen as target, all invalid).
-    pub object_id: Vec<i64>,
-    /// `[S, 64]` packed slot -> WOMD object id.
-    pub agent_object_id: Vec<i64>,
-}
-
-impl BBatch {
-    /// Scenes preprocessed one at a time ([`BInputs`]) as one batch.
-    pub fn of_scenes(items: &[&BInputs]) -> BBatch {
-        macro_rules! cat {
-            ($f:ident) => {
-                items.iter().flat_map(|i| i.$f.iter().copied()).collect()
-            };
-        }
-        BBatch {
-            size: items.len(),
-            target_valid: cat!(target_valid),
-            target_type: cat!(target_type),
-            target_attr: cat!(target_attr),
-            other_valid: cat!(other_valid),
-            other_attr: cat!(other_attr),
-            map_valid: cat!(map_valid),
-            map_attr: cat!(map_attr),
-            tl_valid: cat!(tl_valid),
-            tl_attr: cat!(tl_attr),
-            ref_pos: cat!(ref_pos),
-            ref_rot: cat!(ref_rot),
-            ref_idx: cat!(ref_idx),
-            ref_role: cat!(ref_role),
-            ref_type: cat!(ref_type),
-            gt_valid: cat!(gt_valid),
-            gt_pos: cat!(gt_pos),
-            gt_vel: cat!(gt_vel),
-            gt_spd: cat!(gt_spd),
-            gt_yaw_bbox: cat!(gt_yaw_bbox),
-            gt_cmd: cat!(gt_cmd),
-            scenario_center: cat!(scenario_center),
-            scenario_yaw: items.iter().map(|i| i.scenario_yaw).collect(),
-            scenario_id: items.iter().map(|i| i.scenario_id.clone()).collect(),
-            object_id: cat!(target_object_id),
-            agent_object_id: cat!(agent_object_id),
-        }
-    }
-
-    /// Scenes `r` of the batch.
-    pub fn rows(&self, r: Range<usize>) -> BBatch {
-        let n = self.size;
-        macro_rules! take {
-            ($f:ident) => {
-                take_rows(&self.$f, n, &r)
-            };
-        }
-        BBatch {
-            size: r.len(),
-            target_valid: take!(target_valid),
-            target_type: take!(target_type),
-            target_attr: take!(target_attr),
-            other_valid: take!(other_valid),
-            other_attr: take!(other_attr),
-            map_valid: take!(map_valid),
-            map_attr: take!(map_attr),
-            tl_valid: take!(tl_valid),
-            tl_attr: take!(tl_attr),
-            ref_pos: take!(ref_pos),
-            ref_rot: take!(ref_rot),
-            ref_idx: take!(ref_idx),
-            ref_role: take!(ref_role),
-            ref_type: take!(ref_type),
-            gt_valid: take!(gt_valid),
-            gt_pos: take!(gt_pos),
-            gt_vel: take!(gt_vel),
-            gt_spd: take!(gt_spd),
-            gt_yaw_bbox: take!(gt_yaw_bbox),
-            gt_cmd: take!(gt_cmd),
-            scenario_center: take!(scenario_center),
-            scenario_yaw: take!(scenario_yaw),
-            scenario_id: take!(scenario_id),
-            object_id: take!(object_id),
-            agent_object_id: take!(agent_object_id),
-        }
-    }
-
-    /// World position of a target-frame point `p` predicted for target `t` of scene `s`
-    /// (README 3.5, float64).
-    pub fn to_world(&self, s: usize, t: usize, p: [f64; 2]) -> [f64; 2] {
-        let i = s * crate::b::preprocess::N_TARGET + t;
-        let r = &self.ref_rot[i * 4..i * 4 + 4];
-        let sx = p[0] * r[0] as f64 + p[1] * r[1] as f64 + self.ref_pos[i * 2] as f64;
-        let sy = p[0] * r[2] as f64 + p[1] * r[3] as f64 + self.ref_pos[i * 2 + 1] as f64;
-        let yaw = self.scenario_yaw[s] as f64;
-        let (c, sn) = (yaw.cos(), yaw.sin());
-        [
-            sx * c - sy * sn + self.scenario_center[s * 2] as f64,
-            sx * sn + sy * c + self.scenario_center[s * 2 + 1] as f64,
-        ]
-    }
-}
-
 /// Iterator of [`BBatch`]es (see the module docs).
 pub struct BBatchStream {
     pack: PackOptions,
     preprocess: PreprocessOptions,
     scene_fraction: f64,
-    core: Core<BInputs>,
+    core: Core<BBatch>,
 }
 
 impl BBatchStream {
@@ -722,7 +568,7 @@ impl Iterator for BBatchStream {
     fn next(&mut self) -> Option<Self::Item> {
         let (pack, pre) = (&self.pack, &self.preprocess);
         let fraction = self.scene_fraction;
-        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<BInputs>> {
+        let decode = |kind: RecordKind, path: &Path, rec: &Record| -> Result<Vec<BBatch>> {
             let s = crate::source::scenario(kind, path, rec)?;
             if !crate::subset::in_scene_subset(&s.id, fraction) {
                 return Ok(Vec::new());
@@ -733,7 +579,7 @@ impl Iterator for BBatchStream {
         Some(
             self.core
                 .next_items(&decode)?
-                .map(|items| BBatch::of_scenes(&items.iter().collect::<Vec<_>>())),
+                .map(|items| BBatch::concat(&items.iter().collect::<Vec<_>>())),
         )
     }
 }

@@ -6,6 +6,7 @@
 
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
+use std::ops::Range;
 use std::path::Path;
 
 use half::f16;
@@ -21,6 +22,12 @@ pub enum ArrayData {
     I32(Vec<i32>),
     I64(Vec<i64>),
     Bool(Vec<bool>),
+}
+
+/// Rows `r` of a row-major array of `n` rows (every row the same length).
+pub(crate) fn take_rows<T: Clone>(v: &[T], n: usize, r: &Range<usize>) -> Vec<T> {
+    let stride = v.len() / n.max(1);
+    v[r.start * stride..r.end * stride].to_vec()
 }
 
 impl ArrayData {

@@ -22,11 +22,11 @@ fn pack(s: &Scenario) -> PackedScene {
 /// Runs stage 2 and checks that every feature of a valid entry is finite.
 fn finite_inputs(p: &PackedScene) {
     let x = preprocess(p, &PreprocessOptions::default());
-    assert!(x.target_attr.iter().all(|v| v.is_finite()));
-    for (i, &v) in x.map_valid.iter().enumerate() {
+    assert!(x.inputs.target_attr.iter().all(|v| v.is_finite()));
+    for (i, &v) in x.inputs.map_valid.iter().enumerate() {
         if v {
             assert!(
-                x.map_attr[i * 38..(i + 1) * 38]
+                x.inputs.map_attr[i * 38..(i + 1) * 38]
                     .iter()
                     .all(|a| a.is_finite())
             );
@@ -177,9 +177,9 @@ fn no_map_at_all() {
     assert!(!p.with_map);
     assert!(p.map.valid.iter().all(|&v| !v));
     let x = preprocess(&p, &PreprocessOptions::default());
-    assert!(x.map_valid.iter().all(|&v| !v));
-    assert!(x.tl_valid.iter().all(|&v| !v));
-    assert!(x.target_valid.iter().any(|&v| v));
+    assert!(x.inputs.map_valid.iter().all(|&v| !v));
+    assert!(x.inputs.tl_valid.iter().all(|&v| !v));
+    assert!(x.inputs.target_valid.iter().any(|&v| v));
 }
 
 #[test]
@@ -196,14 +196,14 @@ fn target_invalid_now_has_everything_invalid() {
     if let Some(r) = row {
         // Interpolation may fill the current step when the track is seen before and after;
         // otherwise the target is invalid now and every context entry is masked.
-        if !x.target_valid[r * 11 + STEP_CURRENT] {
+        if !x.inputs.target_valid[r * 11 + STEP_CURRENT] {
             assert!(
-                x.other_valid[r * 48 * 11..(r + 1) * 48 * 11]
+                x.inputs.other_valid[r * 48 * 11..(r + 1) * 48 * 11]
                     .iter()
                     .all(|&v| !v)
             );
             assert!(
-                x.map_valid[r * 128 * 20..(r + 1) * 128 * 20]
+                x.inputs.map_valid[r * 128 * 20..(r + 1) * 128 * 20]
                     .iter()
                     .all(|&v| !v)
             );

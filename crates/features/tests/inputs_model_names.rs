@@ -1,4 +1,4 @@
-//! Our `*.inputs.safetensors` carry the tensors the model's `ModelBInputs::from_tensors` reads:
+//! Our `*.inputs.safetensors` carry the tensors the model's `read_b_inputs` reads:
 //! every name of the fixture `b-inputs.safetensors` (the reference forward kwargs), with the
 //! same dtype and shape apart from the scene count (fixture S = 2, ours S = 1).
 
@@ -12,7 +12,7 @@ fn inputs_file_has_the_model_b_names_and_shapes() {
     let want = TensorFile::read(&fixture).unwrap();
     let s = synth::generate_scenario(&synth::SynthConfig::default(), 3, 0).unwrap();
     let p = pack_scenario(&s, &PackOptions::default()).unwrap();
-    let ours = preprocess(&p, &PreprocessOptions::default()).to_tensor_file();
+    let ours = preprocess(&p, &PreprocessOptions::default()).scene_file(0);
     let bytes = ours.to_bytes(std::path::Path::new("ours")).unwrap();
     let ours = TensorFile::from_bytes(std::path::Path::new("ours"), &bytes).unwrap();
     for (name, w) in &want.tensors {

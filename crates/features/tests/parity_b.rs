@@ -190,7 +190,7 @@ fn stage2_preprocessing_matches_reference() {
     let mut errors = Vec::new();
     for (_, _, packed, inputs) in &cases {
         let p = PackedScene::read(packed).unwrap();
-        let ours = preprocess(&p, &PreprocessOptions::default()).to_tensor_file();
+        let ours = preprocess(&p, &PreprocessOptions::default()).scene_file(0);
         let want = TensorFile::read(inputs).unwrap();
         errors.extend(compare(
             &inputs.file_name().unwrap().to_string_lossy(),
@@ -215,7 +215,7 @@ fn raw_scenario_to_inputs_matches_reference() {
     for (input, index, _, inputs) in &cases {
         let s = scenario(input, *index);
         let p = pack_scenario(&s, &PackOptions::default()).unwrap();
-        let ours = preprocess(&p, &PreprocessOptions::default()).to_tensor_file();
+        let ours = preprocess(&p, &PreprocessOptions::default()).scene_file(0);
         let want = TensorFile::read(inputs).unwrap();
         errors.extend(compare(
             &inputs.file_name().unwrap().to_string_lossy(),

@@ -55,7 +55,7 @@ fn b_stream_is_deterministic_and_resumable() {
     let b = run(b_cfg(&shards, 2, 0));
     let c = run(b_cfg(&shards, 2, 1));
     assert_eq!(a, b, "thread count must not change the batches");
-    let ids = |v: &[features::stream::BBatch]| {
+    let ids = |v: &[features::b::batch::BBatch]| {
         v.iter()
             .flat_map(|b| b.scenario_id.clone())
             .collect::<Vec<_>>()
@@ -65,12 +65,18 @@ fn b_stream_is_deterministic_and_resumable() {
     sorted.sort();
     sorted.dedup();
     assert_eq!(sorted.len(), 6, "every scene once per epoch");
-    assert_eq!(a.iter().map(|b| b.size).collect::<Vec<_>>(), vec![2, 2, 2]);
+    assert_eq!(
+        a.iter().map(|b| b.size()).collect::<Vec<_>>(),
+        vec![2, 2, 2]
+    );
     for batch in &a {
-        assert_eq!(batch.map_attr.len(), batch.size * 8 * 128 * 20 * 38);
-        assert_eq!(batch.object_id.len(), batch.size * 8);
-        assert_eq!(batch.agent_object_id.len(), batch.size * 64);
-        assert!(batch.object_id.iter().any(|&id| id >= 0));
+        assert_eq!(
+            batch.inputs.map_attr.len(),
+            batch.size() * 8 * 128 * 20 * 38
+        );
+        assert_eq!(batch.target_object_id.len(), batch.size() * 8);
+        assert_eq!(batch.agent_object_id.len(), batch.size() * 64);
+        assert!(batch.target_object_id.iter().any(|&id| id >= 0));
     }
     // Resume after one batch: exactly the rest of the uninterrupted stream.
     let pos = StreamPosition {
@@ -129,7 +135,8 @@ fn b_training_mode_draws_dropout_and_frames_per_epoch() {
     .unwrap()
     .collect::<Result<_, _>>()
     .unwrap();
-    let on = |b: &features::stream::BBatch| b.other_valid.iter().filter(|&&v| v).count() as f64;
+    let on =
+        |b: &features::b::batch::BBatch| b.inputs.other_valid.iter().filter(|&&v| v).count() as f64;
     let ratio = on(&e0[0]) / on(&eval[0]);
     assert!((0.75..0.95).contains(&ratio), "kept {ratio}");
 }

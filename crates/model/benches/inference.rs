@@ -7,7 +7,7 @@ use criterion::{Criterion, criterion_group, criterion_main};
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 use model::bench::{synthetic_a, synthetic_b};
-use model::{ModelAConfig, ModelBConfig, RedMotionA, RedMotionB, to_vec};
+use model::{BTensors, ModelAConfig, ModelBConfig, RedMotionA, RedMotionB, to_vec};
 
 fn inference(c: &mut Criterion) {
     let device = model::cpu();
@@ -28,7 +28,7 @@ fn inference(c: &mut Criterion) {
         let xb = synthetic_b(&cb, agents);
         g.bench_function(format!("B/{agents}"), |bench| {
             bench.iter(|| {
-                let out = b.forward(&xb.to_batch(&cb, &device).expect("batch"));
+                let out = b.forward(&BTensors::new(&xb, &cb, &device).expect("batch"));
                 to_vec(out.pred)
             })
         });

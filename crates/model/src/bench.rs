@@ -8,10 +8,12 @@
 
 use std::time::Instant;
 
+use features::b::batch::BNetworkInputs;
+
 use crate::config::{ModelAConfig, ModelBConfig};
 use crate::error::Result;
 use crate::infer::Variant;
-use crate::inputs::{ModelAInputs, ModelBInputs};
+use crate::inputs::{BTensors, ModelAInputs};
 use crate::model_a::RedMotionA;
 use crate::model_b::RedMotionB;
 use crate::to_vec;
@@ -286,7 +288,7 @@ pub fn synthetic_a(b: usize, n: usize) -> ModelAInputs {
 }
 
 /// Synthetic model-B inputs with every entry valid: `agents` targets (8 per scene).
-pub fn synthetic_b(c: &ModelBConfig, agents: usize) -> ModelBInputs {
+pub fn synthetic_b(c: &ModelBConfig, agents: usize) -> BNetworkInputs {
     let (scenes, nt) = if agents < 8 {
         (1, agents)
     } else {
@@ -302,7 +304,7 @@ pub fn synthetic_b(c: &ModelBConfig, agents: usize) -> ModelBInputs {
         ((s >> 33) as f32 / (1u64 << 31) as f32) * 2.0 - 1.0
     };
     let mut v = |n: usize| (0..n).map(|_| rnd()).collect::<Vec<f32>>();
-    ModelBInputs {
+    BNetworkInputs {
         scenes,
         n_target: nt,
         n_other: o,
@@ -453,7 +455,7 @@ pub fn run_with(cfg: &BenchConfig, mut on_row: impl FnMut(&BenchRow)) -> Result<
                     let x = synthetic_b(&c, agents);
                     let flops = flops_b(&c, x.n_batch(), x.n_other, x.n_map, x.n_tl);
                     let row = measure(cfg, variant, agents, flops, || {
-                        let out = model.forward(&x.to_batch(&c, &device)?);
+                        let out = model.forward(&BTensors::new(&x, &c, &device)?);
                         let _ = to_vec(out.conf_logits);
                         let _ = to_vec(out.pred);
                         Ok(())

@@ -5,10 +5,11 @@ use std::path::Path;
 use std::str::FromStr;
 
 use burn::tensor::activation::softmax;
+use features::b::batch::BNetworkInputs;
 
 use crate::config::{ModelAConfig, ModelBConfig, Projector};
 use crate::error::{ModelError, Result};
-use crate::inputs::{ModelAInputs, ModelBInputs};
+use crate::inputs::{BTensors, ModelAInputs, read_b_inputs};
 use crate::model_a::RedMotionA;
 use crate::model_b::RedMotionB;
 use crate::store::{HostTensor, TensorMap};
@@ -106,9 +107,9 @@ pub fn infer_a(model: &RedMotionA, inputs: &ModelAInputs) -> Result<(TensorMap, 
 }
 
 /// Run variant B on `inputs` on the network's device, returning the output tensors (f32).
-pub fn infer_b(model: &RedMotionB, inputs: &ModelBInputs) -> Result<(TensorMap, Vec<usize>)> {
+pub fn infer_b(model: &RedMotionB, inputs: &BNetworkInputs) -> Result<(TensorMap, Vec<usize>)> {
     let device = device_of(model);
-    let batch = inputs.to_batch(model.config(), &device)?;
+    let batch = BTensors::new(inputs, model.config(), &device)?;
     let out = model.forward(&batch);
     let [_, s, nt, k] = out.conf_logits.dims();
     let h = out.pred.dims()[4];
@@ -202,7 +203,7 @@ pub fn grads_a(model: &RedMotionA, inputs: &TensorMap) -> Result<(TensorMap, Gra
 pub fn grads_b(model: &RedMotionB, inputs: &TensorMap) -> Result<(TensorMap, GradSummary)> {
     let device = device_of(model);
     let c = model.config();
-    let x = ModelBInputs::from_tensors(inputs, c)?;
+    let x = read_b_inputs(inputs, c)?;
     let (s, nt, h) = (x.scenes, x.n_target, c.horizon);
     let gt = inputs.require("gt_pos", &[Some(s), Some(nt), Some(h), Some(2)])?;
     let valid = inputs.require("gt_valid", &[Some(s), Some(nt), Some(h)])?;
@@ -212,7 +213,7 @@ pub fn grads_b(model: &RedMotionB, inputs: &TensorMap) -> Result<(TensorMap, Gra
         .chunks(3)
         .map(|r| r.iter().any(|&v| v))
         .collect();
-    let out = model.forward_train(&x.to_batch(c, &device)?);
+    let out = model.forward_train(&BTensors::new(&x, c, &device)?);
     let [_, _, _, k, hp, f] = out.pred.dims();
     let nll = crate::loss::hptr_nll(
         out.pred.reshape([s * nt, k, hp, f]),
@@ -316,7 +317,7 @@ pub fn run(
                 RedMotionB::from_tensors(&cfg, &weights, &device)?,
                 precision,
             );
-            let x = ModelBInputs::from_tensors(&inputs, &cfg)?;
+            let x = read_b_inputs(&inputs, &cfg)?;
             let (m, nf) = infer_b(&model, &x)?;
             (m, nf, x.n_batch())
         }

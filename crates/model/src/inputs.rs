@@ -1,9 +1,10 @@
-//! The networks' inputs: plain arrays ([`ModelAInputs`], [`ModelBInputs`]; no ML types, filled
-//! from the features crate's batches or from fixture tensors) and, beside each, the one
-//! conversion into device tensors ([`ModelAInputs::to_batch`] -> [`ATensors`],
-//! [`ModelBInputs::to_batch`] -> [`BTensors`]).
+//! The networks' inputs: plain arrays (variant A's [`ModelAInputs`]; variant B's are the
+//! features crate's [`BNetworkInputs`], part of its `BBatch`), read from fixture tensors, and
+//! beside each the one conversion into device tensors ([`ModelAInputs::to_batch`] ->
+//! [`ATensors`], [`BTensors::new`] -> [`BTensors`]).
 
 use burn::tensor::{Device, Int, Tensor};
+use features::b::batch::BNetworkInputs;
 
 use crate::config::{ModelAConfig, ModelBConfig};
 use crate::error::{ModelError, Result};
@@ -280,182 +281,95 @@ impl ModelAInputs {
     }
 }
 
-/// Model B batch (S scenes × `n_target` targets), row-major plain arrays. Shapes (with
-/// T = history, O = other agents, M = polylines, P = nodes, L = traffic lights):
-/// `target_valid` [S,8,T], `target_type` [S,8,3], `target_attr` [S,8,T,26],
-/// `other_valid` [S,8,O,T], `other_attr` [S,8,O,T,26], `tl_valid` [S,8,T,L],
-/// `tl_attr` [S,8,T,L,23], `map_valid` [S,8,M,P], `map_attr` [S,8,M,P,38].
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ModelBInputs {
-    /// Scenes S.
-    pub scenes: usize,
-    /// Targets per scene (8).
-    pub n_target: usize,
-    /// Other agents O (48).
-    pub n_other: usize,
-    /// Polylines M (128).
-    pub n_map: usize,
-    /// Traffic lights per step L (24).
-    pub n_tl: usize,
-    /// `target_valid`.
-    pub target_valid: Vec<bool>,
-    /// `target_type` (one-hot veh, ped, cyc).
-    pub target_type: Vec<bool>,
-    /// `target_attr`.
-    pub target_attr: Vec<f32>,
-    /// `other_valid`.
-    pub other_valid: Vec<bool>,
-    /// `other_attr`.
-    pub other_attr: Vec<f32>,
-    /// `tl_valid`.
-    pub tl_valid: Vec<bool>,
-    /// `tl_attr`.
-    pub tl_attr: Vec<f32>,
-    /// `map_valid`.
-    pub map_valid: Vec<bool>,
-    /// `map_attr`.
-    pub map_attr: Vec<f32>,
+/// Variant B's inputs, read from tensors named like the fixtures' `b-inputs`
+/// ([`BNetworkInputs::NAMES`]; sizes other than the reference's are taken from the shapes).
+pub fn read_b_inputs(map: &TensorMap, config: &ModelBConfig) -> Result<BNetworkInputs> {
+    let tv = map.require("target_valid", &[None, None, Some(config.history)])?;
+    let (s, nt) = (tv.shape[0], tv.shape[1]);
+    let (h, p) = (Some(config.history), Some(config.pl_nodes));
+    let ov = map.require("other_valid", &[Some(s), Some(nt), None, h])?;
+    let o = ov.shape[2];
+    let mv = map.require("map_valid", &[Some(s), Some(nt), None, p])?;
+    let m = mv.shape[2];
+    let lv = map.require("tl_valid", &[Some(s), Some(nt), h, None])?;
+    let l = lv.shape[3];
+    let a = Some(config.agent_attr);
+    Ok(BNetworkInputs {
+        scenes: s,
+        n_target: nt,
+        n_other: o,
+        n_map: m,
+        n_tl: l,
+        target_valid: tv.to_bool(),
+        target_type: map
+            .require("target_type", &[Some(s), Some(nt), Some(3)])?
+            .to_bool(),
+        target_attr: map
+            .require("target_attr", &[Some(s), Some(nt), h, a])?
+            .to_f32(),
+        other_valid: ov.to_bool(),
+        other_attr: map
+            .require("other_attr", &[Some(s), Some(nt), Some(o), h, a])?
+            .to_f32(),
+        tl_valid: lv.to_bool(),
+        tl_attr: map
+            .require(
+                "tl_attr",
+                &[Some(s), Some(nt), h, Some(l), Some(config.tl_attr)],
+            )?
+            .to_f32(),
+        map_valid: mv.to_bool(),
+        map_attr: map
+            .require(
+                "map_attr",
+                &[Some(s), Some(nt), Some(m), p, Some(config.map_attr)],
+            )?
+            .to_f32(),
+    })
 }
 
-impl ModelBInputs {
-    /// The network's inputs of a batch of preprocessed scenes (features' fixed sizes: 8 targets,
-    /// 48 other agents, 128 map polylines, 24 traffic lights).
-    pub fn from_batch(b: &features::stream::BBatch) -> Self {
-        use features::b::preprocess::{N_MAP, N_OTHER, N_TARGET, N_TL};
-        ModelBInputs {
-            scenes: b.size,
-            n_target: N_TARGET,
-            n_other: N_OTHER,
-            n_map: N_MAP,
-            n_tl: N_TL,
-            target_valid: b.target_valid.clone(),
-            target_type: b.target_type.clone(),
-            target_attr: b.target_attr.clone(),
-            other_valid: b.other_valid.clone(),
-            other_attr: b.other_attr.clone(),
-            tl_valid: b.tl_valid.clone(),
-            tl_attr: b.tl_attr.clone(),
-            map_valid: b.map_valid.clone(),
-            map_attr: b.map_attr.clone(),
-        }
+/// Checks variant B's inputs against the configuration: every array's length, finite
+/// attributes.
+pub fn check_b_inputs(x: &BNetworkInputs, c: &ModelBConfig) -> Result<()> {
+    let nb = x.n_batch();
+    let t = c.history;
+    if nb == 0 {
+        return Err(bad("target_valid", "empty batch"));
     }
-}
-
-impl ModelBInputs {
-    /// The reference tensor names of the forward arguments.
-    pub const NAMES: [&'static str; 9] = [
-        "target_valid",
-        "target_type",
-        "target_attr",
-        "other_valid",
+    check_len("target_valid", x.target_valid.len(), nb * t)?;
+    check_len("target_type", x.target_type.len(), nb * 3)?;
+    check_len("target_attr", x.target_attr.len(), nb * t * c.agent_attr)?;
+    check_len("other_valid", x.other_valid.len(), nb * x.n_other * t)?;
+    check_len(
         "other_attr",
-        "tl_valid",
-        "tl_attr",
-        "map_valid",
+        x.other_attr.len(),
+        nb * x.n_other * t * c.agent_attr,
+    )?;
+    check_len("tl_valid", x.tl_valid.len(), nb * t * x.n_tl)?;
+    check_len("tl_attr", x.tl_attr.len(), nb * t * x.n_tl * c.tl_attr)?;
+    check_len("map_valid", x.map_valid.len(), nb * x.n_map * c.pl_nodes)?;
+    check_len(
         "map_attr",
-    ];
-
-    /// Read from tensors named like the fixtures' `b-inputs`.
-    pub fn from_tensors(map: &TensorMap, config: &ModelBConfig) -> Result<Self> {
-        let tv = map.require("target_valid", &[None, None, Some(config.history)])?;
-        let (s, nt) = (tv.shape[0], tv.shape[1]);
-        let (h, p) = (Some(config.history), Some(config.pl_nodes));
-        let ov = map.require("other_valid", &[Some(s), Some(nt), None, h])?;
-        let o = ov.shape[2];
-        let mv = map.require("map_valid", &[Some(s), Some(nt), None, p])?;
-        let m = mv.shape[2];
-        let lv = map.require("tl_valid", &[Some(s), Some(nt), h, None])?;
-        let l = lv.shape[3];
-        let a = Some(config.agent_attr);
-        Ok(Self {
-            scenes: s,
-            n_target: nt,
-            n_other: o,
-            n_map: m,
-            n_tl: l,
-            target_valid: tv.to_bool(),
-            target_type: map
-                .require("target_type", &[Some(s), Some(nt), Some(3)])?
-                .to_bool(),
-            target_attr: map
-                .require("target_attr", &[Some(s), Some(nt), h, a])?
-                .to_f32(),
-            other_valid: ov.to_bool(),
-            other_attr: map
-                .require("other_attr", &[Some(s), Some(nt), Some(o), h, a])?
-                .to_f32(),
-            tl_valid: lv.to_bool(),
-            tl_attr: map
-                .require(
-                    "tl_attr",
-                    &[Some(s), Some(nt), h, Some(l), Some(config.tl_attr)],
-                )?
-                .to_f32(),
-            map_valid: mv.to_bool(),
-            map_attr: map
-                .require(
-                    "map_attr",
-                    &[Some(s), Some(nt), Some(m), p, Some(config.map_attr)],
-                )?
-                .to_f32(),
-        })
-    }
-
-    /// Rows S·n_target.
-    pub fn n_batch(&self) -> usize {
-        self.scenes * self.n_target
-    }
-
-    /// Check sizes.
-    pub fn validate(&self, c: &ModelBConfig) -> Result<()> {
-        let nb = self.n_batch();
-        let t = c.history;
-        if nb == 0 {
-            return Err(bad("target_valid", "empty batch"));
+        x.map_attr.len(),
+        nb * x.n_map * c.pl_nodes * c.map_attr,
+    )?;
+    for (name, v) in [
+        ("target_attr", &x.target_attr),
+        ("other_attr", &x.other_attr),
+        ("tl_attr", &x.tl_attr),
+        ("map_attr", &x.map_attr),
+    ] {
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(bad(
+                name,
+                "attributes must be finite (invalid entries may hold garbage, not NaN)",
+            ));
         }
-        check_len("target_valid", self.target_valid.len(), nb * t)?;
-        check_len("target_type", self.target_type.len(), nb * 3)?;
-        check_len("target_attr", self.target_attr.len(), nb * t * c.agent_attr)?;
-        check_len("other_valid", self.other_valid.len(), nb * self.n_other * t)?;
-        check_len(
-            "other_attr",
-            self.other_attr.len(),
-            nb * self.n_other * t * c.agent_attr,
-        )?;
-        check_len("tl_valid", self.tl_valid.len(), nb * t * self.n_tl)?;
-        check_len(
-            "tl_attr",
-            self.tl_attr.len(),
-            nb * t * self.n_tl * c.tl_attr,
-        )?;
-        check_len(
-            "map_valid",
-            self.map_valid.len(),
-            nb * self.n_map * c.pl_nodes,
-        )?;
-        check_len(
-            "map_attr",
-            self.map_attr.len(),
-            nb * self.n_map * c.pl_nodes * c.map_attr,
-        )?;
-        for (name, v) in [
-            ("target_attr", &self.target_attr),
-            ("other_attr", &self.other_attr),
-            ("tl_attr", &self.tl_attr),
-            ("map_attr", &self.map_attr),
-        ] {
-            if !v.iter().all(|x| x.is_finite()) {
-                return Err(bad(
-                    name,
-                    "attributes must be finite (invalid entries may hold garbage, not NaN)",
-                ));
-            }
-        }
-        Ok(())
     }
+    Ok(())
 }
 
-/// Model B inputs as device tensors (built once by [`ModelBInputs::to_batch`]).
+/// Model B inputs as device tensors (built once by [`BTensors::new`]).
 #[derive(Debug, Clone)]
 pub struct BTensors {
     pub(crate) scenes: usize,
@@ -518,30 +432,28 @@ impl BTensors {
     }
 }
 
-impl ModelBInputs {
-    /// The one conversion of plain arrays into device tensors.
-    pub fn to_batch(&self, c: &ModelBConfig, device: &Device) -> Result<BTensors> {
-        self.validate(c)?;
-        let nb = self.n_batch();
-        let (t, o, m, p, l) = (c.history, self.n_other, self.n_map, c.pl_nodes, self.n_tl);
+impl BTensors {
+    /// The one conversion of variant B's host arrays into device tensors (checked first).
+    pub fn new(x: &BNetworkInputs, c: &ModelBConfig, device: &Device) -> Result<BTensors> {
+        check_b_inputs(x, c)?;
+        let nb = x.n_batch();
+        let (t, o, m, p, l) = (c.history, x.n_other, x.n_map, c.pl_nodes, x.n_tl);
         let valid: Vec<bool> = (0..nb)
-            .map(|r| self.target_valid[r * t..(r + 1) * t].iter().any(|&x| x))
+            .map(|r| x.target_valid[r * t..(r + 1) * t].iter().any(|&x| x))
             .collect();
-        let other_valid: Vec<bool> = (0..nb * o)
-            .map(|r| self.other_valid[r * t + t - 1])
-            .collect();
-        let other_attr = gather_last_step(&self.other_attr, nb * o, t, c.agent_attr);
+        let other_valid: Vec<bool> = (0..nb * o).map(|r| x.other_valid[r * t + t - 1]).collect();
+        let other_attr = gather_last_step(&x.other_attr, nb * o, t, c.agent_attr);
         let n_local = m * p + o;
         let mut local_valid = Vec::with_capacity(nb * n_local);
         for r in 0..nb {
-            local_valid.extend_from_slice(&self.map_valid[r * m * p..(r + 1) * m * p]);
+            local_valid.extend_from_slice(&x.map_valid[r * m * p..(r + 1) * m * p]);
             local_valid.extend_from_slice(&other_valid[r * o..(r + 1) * o]);
         }
         let n_ctx = 1 + 1 + t + t * l + n_local + c.red_tokens;
         let mut ctx_valid = Vec::with_capacity(nb * n_ctx);
         for r in 0..nb {
             ctx_valid.extend(std::iter::repeat_n(true, 2 + t));
-            ctx_valid.extend_from_slice(&self.tl_valid[r * t * l..(r + 1) * t * l]);
+            ctx_valid.extend_from_slice(&x.tl_valid[r * t * l..(r + 1) * t * l]);
             ctx_valid.extend_from_slice(&local_valid[r * n_local..(r + 1) * n_local]);
             ctx_valid.extend(std::iter::repeat_n(true, c.red_tokens));
         }
@@ -550,20 +462,20 @@ impl ModelBInputs {
             .flat_map(|&v| std::iter::repeat_n(v, c.latents))
             .collect();
         Ok(BTensors {
-            scenes: self.scenes,
-            n_target: self.n_target,
+            scenes: x.scenes,
+            n_target: x.n_target,
             n_map: m,
             n_tl: l,
             valid: valid.clone(),
-            target_attr: from_host(self.target_attr.clone(), [nb, t, c.agent_attr], device),
-            target_keep: masks::keep(&self.target_valid, nb, t, device),
-            target_mask: masks::hptr_mask(&self.target_valid, nb, t, device),
+            target_attr: from_host(x.target_attr.clone(), [nb, t, c.agent_attr], device),
+            target_keep: masks::keep(&x.target_valid, nb, t, device),
+            target_mask: masks::hptr_mask(&x.target_valid, nb, t, device),
             other_attr: from_host(other_attr, [nb, o, c.agent_attr], device),
             other_keep: masks::keep(&other_valid, nb, o, device),
-            map_attr: from_host(self.map_attr.clone(), [nb, m, p, c.map_attr], device),
-            map_keep: from_host(bool_f32(&self.map_valid), [nb, m, p, 1], device),
-            tl_attr: from_host(self.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
-            tl_keep: from_host(bool_f32(&self.tl_valid), [nb, t, l, 1], device),
+            map_attr: from_host(x.map_attr.clone(), [nb, m, p, c.map_attr], device),
+            map_keep: from_host(bool_f32(&x.map_valid), [nb, m, p, 1], device),
+            tl_attr: from_host(x.tl_attr.clone(), [nb, t, l, c.tl_attr], device),
+            tl_keep: from_host(bool_f32(&x.tl_valid), [nb, t, l, 1], device),
             local_attn_mask: masks::exact_local_mask(
                 &local_valid,
                 nb,
@@ -573,7 +485,7 @@ impl ModelBInputs {
             ),
             local_mask: masks::hptr_mask(&local_valid, nb, n_local, device),
             valid_f: from_host(bool_f32(&valid), [nb, 1, 1], device),
-            type_f: from_host(bool_f32(&self.target_type), [nb, 3], device),
+            type_f: from_host(bool_f32(&x.target_type), [nb, 3], device),
             ctx_mask: masks::hptr_mask(&ctx_valid, nb, n_ctx, device),
             latent_mask: masks::hptr_mask(&latent_valid, nb, c.latents, device),
             context_valid: ctx_valid,

@@ -35,7 +35,7 @@ mod weights;
 pub use burn::tensor::Device;
 pub use config::{ModelAConfig, ModelBConfig, ModelConfig, Projector};
 pub use error::{ModelError, Result, WeightMismatch};
-pub use inputs::{ModelAInputs, ModelBInputs};
+pub use inputs::{BTensors, ModelAInputs, check_b_inputs, read_b_inputs};
 pub use model_a::RedMotionA;
 pub use model_b::RedMotionB;
 pub use store::{HostData, HostTensor, TensorMap};

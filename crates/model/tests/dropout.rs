@@ -2,7 +2,7 @@
 //! equals inference with p = 0; the batch-parallel inference equals a one-row-at-a-time pass.
 
 use model::bench::{synthetic_a, synthetic_b};
-use model::{ModelAConfig, ModelBConfig, RedMotionA, RedMotionB, to_vec};
+use model::{BTensors, ModelAConfig, ModelBConfig, RedMotionA, RedMotionB, to_vec};
 
 fn a_outputs(out: model::model_a::AOutput) -> Vec<f32> {
     let mut v = to_vec(out.conf_logits);
@@ -60,7 +60,7 @@ fn model_b_dropout_only_in_training_forward() {
     cfg.dropout = 0.3;
     cfg.geglu_dropout = 0.3;
     let m = RedMotionB::new(&cfg, &device).unwrap();
-    let batch = synthetic_b(&cfg, 3).to_batch(&cfg, &device).unwrap();
+    let batch = BTensors::new(&synthetic_b(&cfg, 3), &cfg, &device).unwrap();
     let eval1 = b_outputs(m.forward(&batch));
     let eval2 = b_outputs(m.forward(&batch));
     assert_eq!(eval1, eval2, "inference must be deterministic");
@@ -144,7 +144,7 @@ fn parallel_inference_equals_row_by_row() {
     cb.dropout = 0.0;
     cb.geglu_dropout = 0.0;
     let mb = RedMotionB::new(&cb, &device).unwrap();
-    let xb = synthetic_b(&cb, 16).to_batch(&cb, &device).unwrap();
+    let xb = BTensors::new(&synthetic_b(&cb, 16), &cb, &device).unwrap();
     let all = b_outputs(mb.forward(&xb));
     let one = b_outputs(mb.forward_train(&xb));
     assert!(max_abs_diff(&all, &one) <= 1e-5);

@@ -4,16 +4,17 @@ mod common;
 
 use burn::tensor::activation::softmax;
 use common::*;
-use model::{ModelBConfig, ModelBInputs, RedMotionB, TensorMap, to_vec};
+use features::b::batch::BNetworkInputs;
+use model::{BTensors, ModelBConfig, RedMotionB, TensorMap, read_b_inputs, to_vec};
 
-fn setup(weights: &str) -> Option<(RedMotionB, ModelBInputs, TensorMap, TensorMap)> {
+fn setup(weights: &str) -> Option<(RedMotionB, BNetworkInputs, TensorMap, TensorMap)> {
     let w = testdata::shared_file(weights)?;
     let i = testdata::shared_file("fixtures/model/b-inputs.safetensors")?;
     let o = testdata::shared_file("fixtures/model/b-outputs.safetensors")?;
     let cfg = ModelBConfig::tra_dec_b();
     let m = RedMotionB::load(&cfg, &w, &common::device()).expect("load model B");
     let inputs = read(&i);
-    let x = ModelBInputs::from_tensors(&inputs, &cfg).expect("inputs");
+    let x = read_b_inputs(&inputs, &cfg).expect("inputs");
     Some((m, x, inputs, read(&o)))
 }
 
@@ -40,7 +41,7 @@ fn model_b_outputs_intermediates_loss_and_mpa() {
         return;
     };
     let device = common::device();
-    let out = m.forward(&x.to_batch(m.config(), &device).unwrap());
+    let out = m.forward(&BTensors::new(&x, m.config(), &device).unwrap());
     assert_eq!(out.valid, bools(&want, "valid"), "valid");
     let logits = to_vec(out.conf_logits.clone());
     assert_fwd("B.conf_logits", &logits, &f32s(&want, "conf_logits"));
@@ -173,7 +174,7 @@ fn model_b_outputs_intermediates_loss_and_mpa() {
         &pick_rows(&ctx, d, &first13),
         &f32s(&want, "inter.context_tokens_first13"),
     );
-    let batch = x.to_batch(m.config(), &device).unwrap();
+    let batch = BTensors::new(&x, m.config(), &device).unwrap();
     let invalid: Vec<bool> = batch.context_valid.iter().map(|&v| !v).collect();
     assert_eq!(
         invalid,
@@ -308,7 +309,7 @@ fn model_b_loads_from_safetensors_too() {
     let Some((m, x, _, want)) = setup("fixtures/model/model-b.safetensors") else {
         return;
     };
-    let out = m.forward(&x.to_batch(m.config(), &common::device()).unwrap());
+    let out = m.forward(&BTensors::new(&x, m.config(), &common::device()).unwrap());
     assert_fwd(
         "B(safetensors).conf_logits",
         &to_vec(out.conf_logits),

@@ -6,13 +6,14 @@
 mod common;
 
 use common::*;
-use model::{ModelBConfig, ModelBInputs, RedMotionB, TensorMap, to_vec};
+use features::b::batch::BNetworkInputs;
+use model::{BTensors, ModelBConfig, RedMotionB, TensorMap, read_b_inputs, to_vec};
 
 /// The fixture model (dropout 0), its inputs and both fixture files, on the autodiff device.
 /// `tamper` may change the weights before they are loaded (the sabotage test).
 fn setup(
     tamper: impl FnOnce(&mut TensorMap),
-) -> Option<(RedMotionB, ModelBInputs, TensorMap, TensorMap)> {
+) -> Option<(RedMotionB, BNetworkInputs, TensorMap, TensorMap)> {
     let w = testdata::shared_file("fixtures/model/model-b.safetensors")?;
     let i = testdata::shared_file("fixtures/model/b-inputs.safetensors")?;
     let g = testdata::shared_file("fixtures/model/b-grads.safetensors")?;
@@ -24,7 +25,7 @@ fn setup(
     let device = common::device().autodiff();
     let m = RedMotionB::from_tensors(&cfg, &weights, &device).expect("load model B");
     let inputs = read(&i);
-    let x = ModelBInputs::from_tensors(&inputs, &cfg).expect("inputs");
+    let x = read_b_inputs(&inputs, &cfg).expect("inputs");
     Some((m, x, inputs, read(&g)))
 }
 
@@ -67,13 +68,13 @@ fn rel(name: &str, got: f32, want: f32, tol: f32, fails: &mut Vec<String>) {
 /// Every check of section 7.4; returns the failures (empty: parity holds).
 fn check_training_step(
     m: &RedMotionB,
-    x: &ModelBInputs,
+    x: &BNetworkInputs,
     inputs: &TensorMap,
     want: &TensorMap,
 ) -> Vec<String> {
     let mut fails = Vec::new();
     let device = common::device().autodiff();
-    let out = m.forward_train(&x.to_batch(m.config(), &device).unwrap());
+    let out = m.forward_train(&BTensors::new(x, m.config(), &device).unwrap());
     if out.valid != bools(want, "valid") {
         fails.push("valid differs".into());
     }

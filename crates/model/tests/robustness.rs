@@ -2,7 +2,8 @@
 
 use model::bench::{synthetic_a, synthetic_b};
 use model::{
-    ModelAConfig, ModelAInputs, ModelBConfig, ModelError, RedMotionA, RedMotionB, TensorMap, to_vec,
+    BTensors, ModelAConfig, ModelAInputs, ModelBConfig, ModelError, RedMotionA, RedMotionB,
+    TensorMap, to_vec,
 };
 
 fn model_a(cfg: &ModelAConfig) -> RedMotionA {
@@ -87,7 +88,7 @@ fn model_b_all_invalid_targets_are_finite_and_zero() {
         .iter_mut()
         .enumerate()
         .for_each(|(s, v)| *v = s == 0);
-    let out = m.forward(&x.to_batch(&cfg, &device).unwrap());
+    let out = m.forward(&BTensors::new(&x, &cfg, &device).unwrap());
     let conf = to_vec(out.conf_logits);
     let pred = to_vec(out.pred);
     assert!(conf.iter().chain(pred.iter()).all(|v| v.is_finite()));
@@ -160,7 +161,7 @@ fn small_models_run_and_round_trip_through_safetensors() {
     let b2 = RedMotionB::load(&cb, &pb, &device).unwrap();
     assert_eq!(b.to_tensors().tensors, b2.to_tensors().tensors);
     let xb = synthetic_b(&cb, 3);
-    let out = b2.forward(&xb.to_batch(&cb, &device).unwrap());
+    let out = b2.forward(&BTensors::new(&xb, &cb, &device).unwrap());
     assert_eq!(out.pred.dims(), [1, 1, 3, cb.proposals, cb.horizon, 5]);
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -192,7 +193,7 @@ fn subsampled_b_upsamples_to_horizon() {
     let mut cb = ModelBConfig::small_b();
     cb.subsampling = 2;
     let b = RedMotionB::new(&cb, &device).unwrap();
-    let out = b.forward(&synthetic_b(&cb, 2).to_batch(&cb, &device).unwrap());
+    let out = b.forward(&BTensors::new(&synthetic_b(&cb, 2), &cb, &device).unwrap());
     assert_eq!(out.pred.dims()[4], cb.horizon);
     assert!(to_vec(out.pred).iter().all(|v| v.is_finite()));
 }

@@ -5,10 +5,11 @@
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use burn::tensor::activation::softmax;
+use features::b::batch::BBatch;
 use features::b::pack::{PackOptions, pack_scenario};
-use features::b::preprocess::{BInputs, PreprocessOptions, preprocess};
+use features::b::preprocess::{PreprocessOptions, preprocess};
 use metrics::mpa::{MPA_THRESHOLDS, mpa_rescore};
-use model::{Device, ModelBInputs, RedMotionB};
+use model::{BTensors, Device, RedMotionB};
 use scene::Scenario;
 
 use crate::error::{PredictError, Result};
@@ -52,7 +53,7 @@ impl ModelBPredictor {
         }
     }
 
-    fn scene_inputs(s: &Scenario) -> Result<BInputs> {
+    fn scene_inputs(s: &Scenario) -> Result<BBatch> {
         // The variant-B features follow the reference's WOMD pipeline (91 steps at 10 Hz, WOMD
         // map and signal types); the reference's AV2 path (hptr's AV2 packing, 110 steps) is a
         // different preprocessing that is not implemented.
@@ -72,12 +73,10 @@ impl ModelBPredictor {
         Ok(preprocess(&packed, &PreprocessOptions::default()))
     }
 
-    /// The network inputs of several scenes (S = `items.len()`).
-    /// Forward of a chunk of scenes -> per scene, per target slot its modes (None: invalid).
-    fn forward(&self, items: &[&BInputs]) -> Result<Vec<Vec<Option<Vec<Mode>>>>> {
+    /// Forward of a batch of scenes -> per scene, per target slot its modes (None: invalid).
+    fn forward(&self, scenes: &BBatch) -> Result<Vec<Vec<Option<Vec<Mode>>>>> {
         let c = self.model.config();
-        let scenes = features::stream::BBatch::of_scenes(items);
-        let batch = ModelBInputs::from_batch(&scenes).to_batch(c, &self.device)?;
+        let batch = BTensors::new(&scenes.inputs, c, &self.device)?;
         let out = self.model.forward(&batch);
         let [_, s, nt, k, h, _] = out.pred.dims();
         let mut conf = model::try_to_vec(softmax(out.conf_logits, 3))?;
@@ -98,12 +97,16 @@ impl ModelBPredictor {
         } else {
             k
         };
-        let types: Vec<bool> = items
-            .iter()
-            .flat_map(|i| i.ref_type.iter().copied())
-            .collect();
         let scores = if self.rescore {
-            mpa_rescore(&conf, &mu, &types, &out.valid, k, h, MPA_THRESHOLDS)?
+            mpa_rescore(
+                &conf,
+                &mu,
+                &scenes.ref_type,
+                &out.valid,
+                k,
+                h,
+                MPA_THRESHOLDS,
+            )?
         } else {
             conf
         };
@@ -113,23 +116,22 @@ impl ModelBPredictor {
         } else {
             c.predicted_steps()
         };
-        Ok(items
-            .iter()
-            .enumerate()
-            .map(|(si, item)| {
+        Ok((0..s)
+            .map(|si| {
                 (0..nt)
                     .map(|t| {
                         let row = si * nt + t;
                         if !out.valid[row] {
                             return None;
                         }
-                        let origin = item.to_world(t, [0.0, 0.0]);
+                        let origin = scenes.to_world(si, t, [0.0, 0.0]);
                         let mut modes: Vec<Mode> = (0..k)
                             .map(|m| {
                                 let base = (row * k + m) * h * 2;
                                 let world: Vec<[f64; 2]> = (0..h)
                                     .map(|st| {
-                                        item.to_world(
+                                        scenes.to_world(
+                                            si,
                                             t,
                                             [
                                                 mu[base + 2 * st] as f64,
@@ -169,14 +171,14 @@ impl Predictor for ModelBPredictor {
 
     fn predict(&self, scenes: &[Scenario], targets: &[Vec<Target>]) -> Result<Vec<SceneForecast>> {
         use rayon::prelude::*;
-        let inputs: Vec<BInputs> = scenes
+        let inputs: Vec<BBatch> = scenes
             .par_iter()
             .map(Self::scene_inputs)
             .collect::<Result<_>>()?;
-        let refs: Vec<&BInputs> = inputs.iter().collect();
+        let refs: Vec<&BBatch> = inputs.iter().collect();
         let mut per_scene = Vec::with_capacity(scenes.len());
         for chunk in refs.chunks(self.scenes_per_batch) {
-            per_scene.extend(self.forward(chunk)?);
+            per_scene.extend(self.forward(&BBatch::concat(chunk))?);
         }
         scenes
             .iter()

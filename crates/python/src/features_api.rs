@@ -83,7 +83,7 @@ pub fn variant_b<'py>(
         .detach(|| -> features::Result<(TensorFile, TensorFile)> {
             let packed = pack_scenario(&s, &PackOptions::default())?;
             let inputs = preprocess(&packed, &PreprocessOptions::default());
-            Ok((packed.to_tensor_file(), inputs.to_tensor_file()))
+            Ok((packed.to_tensor_file(), inputs.scene_file(0)))
         })
         .py()?;
     let d = PyDict::new(py);

@@ -4,8 +4,8 @@
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor, TensorData};
+use features::b::batch::BBatch;
 use features::stream::ABatch;
-use features::stream::BBatch;
 use model::baseline::BaselineModel;
 use model::model_a::AOutput;
 use model::{ModelAConfig, ModelAInputs, ModelConfig, RedMotionA, RedMotionB};
@@ -42,7 +42,7 @@ impl Batch {
     pub fn size(&self) -> usize {
         match self {
             Batch::A(b) => b.size,
-            Batch::B(b) => b.size,
+            Batch::B(b) => b.size(),
         }
     }
 }

@@ -233,22 +233,20 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
             Some(model::bench::flops_a(c, b.size, b.max_len))
         }
         (model::config::ModelConfig::B(c), Batch::B(b)) => {
-            // Per target: others [.., O, T], polylines [.., M, nodes], lights [.., T, L].
-            let targets = b.size * features::b::preprocess::N_TARGET;
-            let per_target = |len: usize, inner: usize| len / (targets * inner).max(1);
+            let x = &b.inputs;
             Some(model::bench::flops_b(
                 c,
-                targets,
-                per_target(b.other_valid.len(), c.history),
-                per_target(b.map_valid.len(), c.pl_nodes),
-                per_target(b.tl_valid.len(), c.history),
+                x.n_batch(),
+                x.n_other,
+                x.n_map,
+                x.n_tl,
             ))
         }
         _ => None,
     };
     let agents_per_step = match &batch {
         Batch::A(b) => b.size,
-        Batch::B(b) => b.size * features::b::preprocess::N_TARGET,
+        Batch::B(b) => b.inputs.n_batch(),
     };
     Ok(ThroughputReport {
         preset: config.preset.clone(),

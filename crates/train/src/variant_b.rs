@@ -5,10 +5,11 @@ use std::path::PathBuf;
 
 use burn::module::Module;
 use burn::tensor::Device;
-use features::stream::{BBatch, BBatchStream, BStreamConfig, StreamPosition as FeatPosition};
+use features::b::batch::BBatch;
+use features::stream::{BBatchStream, BStreamConfig, StreamPosition as FeatPosition};
 use metrics::l5kit::l5kit_metrics;
 use model::model_b::BOutput;
-use model::{ModelBInputs, RedMotionB};
+use model::{BTensors, RedMotionB};
 
 use crate::config::DataConfig;
 use crate::error::{Result, TrainError};
@@ -98,7 +99,7 @@ pub fn b_forward_loss(
     training: bool,
 ) -> Result<(BOutput, model::loss::HptrNll)> {
     let c = m.config();
-    let x = ModelBInputs::from_batch(b).to_batch(c, device)?;
+    let x = BTensors::new(&b.inputs, c, device)?;
     let out = if training {
         m.forward_train(&x)
     } else {

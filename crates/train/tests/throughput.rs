@@ -58,7 +58,7 @@ fn synthetic_batches_have_the_requested_size() {
     }
     let b = ThroughputConfig::preset("tra-dec-b", 3, 1).unwrap().config;
     match synthetic_batch(&b, 3).unwrap() {
-        Batch::B(b) => assert_eq!(b.size, 3),
+        Batch::B(b) => assert_eq!(b.size(), 3),
         Batch::A(_) => panic!("variant B config gave an A batch"),
     }
     assert!(matches!(synthetic_batch(&a, 0), Err(TrainError::Config(_))));

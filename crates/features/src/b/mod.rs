@@ -7,6 +7,8 @@
 //! - [`pack`]: scene frame, map / agent filters, interpolation, traffic lights.
 //! - [`select`] / [`topk`]: the stage-2 selections with torch's CPU tie order.
 //! - [`preprocess`]: feature vectors (26 / 38 / 23), `ref/*`, `gt/*`, `meta/*`.
+//! - [`batch`]: [`batch::BBatch`], the one host layout of preprocessed scenes (one scene or S),
+//!   and [`batch::BNetworkInputs`], the part the network reads.
 //!
 //! Where the reference crashes we do not (each case is recorded in [`packed::PackedScene::notes`]
 //! and tested in `tests/degenerate_b.rs`):
@@ -26,6 +28,7 @@
 //! current one, non-finite coordinates of valid states or map points. Scenes with fewer than
 //! 80 future steps (AV2: 60) get invalid future steps.
 
+pub mod batch;
 pub mod pack;
 pub mod pack_map;
 pub mod packed;

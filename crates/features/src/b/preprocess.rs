@@ -1,13 +1,13 @@
 //! Variant B stage 2 (README 3.4-3.6): a [`PackedScene`] -> the agent-centric model inputs of
-//! 8 targets ([`BInputs`]), equal to the reference's `AgentCentricPreProcessing` +
+//! 8 targets (a one-scene [`BBatch`]), equal to the reference's `AgentCentricPreProcessing` +
 //! `AgentCentricGlobal` (eval mode by default), plus `ref/*`, `gt/*`, `sel/*` and `meta/*`.
 
+use super::batch::BBatch;
 use super::packed::*;
 use super::select::{
     eval_target_weights, masked_distances, nearest, select_targets, train_target_weights,
 };
 use crate::rng::Rng;
-use crate::tensor::{Array, TensorFile};
 
 /// Targets per scene.
 pub const N_TARGET: usize = 8;
@@ -44,68 +44,8 @@ pub struct PreprocessOptions {
     pub dropout: Option<HistoryDropout>,
 }
 
-/// The stage-2 output for one scene (S = 1, 8 targets). Shapes in the field docs; all
-/// row-major.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct BInputs {
-    pub scenario_id: String,
-    /// `[8, 11]`.
-    pub target_valid: Vec<bool>,
-    /// `[8, 3]`.
-    pub target_type: Vec<bool>,
-    /// `[8, 11, 26]`.
-    pub target_attr: Vec<f32>,
-    /// `[8, 48, 11]`.
-    pub other_valid: Vec<bool>,
-    /// `[8, 48, 11, 26]`.
-    pub other_attr: Vec<f32>,
-    /// `[8, 128, 20]`.
-    pub map_valid: Vec<bool>,
-    /// `[8, 128, 20, 38]`.
-    pub map_attr: Vec<f32>,
-    /// `[8, 11, 24]`.
-    pub tl_valid: Vec<bool>,
-    /// `[8, 11, 24, 23]`.
-    pub tl_attr: Vec<f32>,
-    /// `[8, 2]` target current position, scene frame.
-    pub ref_pos: Vec<f32>,
-    /// `[8, 2, 2]` [[cos, -sin], [sin, cos]] of the target's current yaw.
-    pub ref_rot: Vec<f32>,
-    /// `[8]` target slot in the 64 packed agents.
-    pub ref_idx: Vec<i64>,
-    /// `[8, 3]`.
-    pub ref_role: Vec<bool>,
-    /// `[8, 3]`.
-    pub ref_type: Vec<bool>,
-    /// `[8, 80]`.
-    pub gt_valid: Vec<bool>,
-    /// `[8, 80, 2]` target frame.
-    pub gt_pos: Vec<f32>,
-    /// `[8, 80, 2]`.
-    pub gt_vel: Vec<f32>,
-    /// `[8, 80]`.
-    pub gt_spd: Vec<f32>,
-    /// `[8, 80]` yaw - psi (not wrapped).
-    pub gt_yaw_bbox: Vec<f32>,
-    /// `[8, 8]`.
-    pub gt_cmd: Vec<bool>,
-    /// `[8, 48]` other-agent slots per target, nearest first.
-    pub sel_other: Vec<i64>,
-    /// `[8, 128]`.
-    pub sel_map: Vec<i64>,
-    /// `[8, 11, 24]`.
-    pub sel_tl: Vec<i64>,
-    /// Scene frame (world position and yaw of its origin).
-    pub scenario_center: [f32; 2],
-    pub scenario_yaw: f32,
-    /// `[64]` slot -> WOMD id (-1 empty).
-    pub agent_object_id: Vec<i64>,
-    /// `[8]` WOMD id of each target (-1 for an empty slot chosen as target).
-    pub target_object_id: Vec<i64>,
-}
-
 /// float32 cos / sin (correctly rounded from float64; torch's float32 kernels agree to 1 ulp).
-fn cos_sin(a: f32) -> (f32, f32) {
+pub(crate) fn cos_sin(a: f32) -> (f32, f32) {
     let a = a as f64;
     (a.cos() as f32, a.sin() as f32)
 }
@@ -206,7 +146,7 @@ fn agent_attr(out: &mut Vec<f32>, b: &AgentBlock, j: usize, k: usize, r: &Ref) {
 }
 
 /// Stage 2 for one packed scene.
-pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
+pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BBatch {
     let hist = if opts.training {
         &p.agent
     } else {
@@ -222,21 +162,23 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
         eval_target_weights(&hist.role, &valid_now)
     };
     let targets = select_targets(&weights, N_TARGET);
-    let mut out = BInputs {
-        scenario_id: p.scenario_id.clone(),
-        scenario_center: p.center,
-        scenario_yaw: p.yaw,
-        agent_object_id: p.history_agent.object_id.clone(),
-        ..Default::default()
-    };
+    let mut out = BBatch::one_scene(
+        p.scenario_id.clone(),
+        p.center,
+        p.yaw,
+        p.history_agent.object_id.clone(),
+    );
     let h = N_HIST;
-    out.target_attr.reserve(N_TARGET * h * AGENT_ATTR);
-    out.other_attr.reserve(N_TARGET * N_OTHER * h * AGENT_ATTR);
-    out.map_attr
+    out.inputs.target_attr.reserve(N_TARGET * h * AGENT_ATTR);
+    out.inputs
+        .other_attr
+        .reserve(N_TARGET * N_OTHER * h * AGENT_ATTR);
+    out.inputs
+        .map_attr
         .reserve(N_TARGET * N_MAP * N_PL_NODE * MAP_ATTR);
-    out.tl_attr.reserve(N_TARGET * h * N_TL * TL_ATTR);
-    out.other_valid.reserve(N_TARGET * N_OTHER * h);
-    out.map_valid.reserve(N_TARGET * N_MAP * N_PL_NODE);
+    out.inputs.tl_attr.reserve(N_TARGET * h * N_TL * TL_ATTR);
+    out.inputs.other_valid.reserve(N_TARGET * N_OTHER * h);
+    out.inputs.map_valid.reserve(N_TARGET * N_MAP * N_PL_NODE);
     let now_pos: Vec<[f32; 2]> = (0..n).map(|j| hist.pos[hist.at(STEP_CURRENT, j)]).collect();
     let first_nodes: Vec<[f32; 2]> = (0..N_PL).map(|i| p.map.pos[i * N_PL_NODE]).collect();
     let first_valid: Vec<bool> = (0..N_PL).map(|i| p.map.valid[i * N_PL_NODE]).collect();
@@ -257,11 +199,13 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
         out.ref_rot.extend_from_slice(&[c, -s, s, c]);
         out.ref_role.extend_from_slice(&hist.role[t]);
         out.ref_type.extend_from_slice(&hist.agent_type[t]);
-        out.target_type.extend_from_slice(&hist.agent_type[t]);
+        out.inputs
+            .target_type
+            .extend_from_slice(&hist.agent_type[t]);
         out.target_object_id.push(hist.object_id[t]);
         for k in 0..N_HIST {
-            out.target_valid.push(hist.valid[hist.at(k, t)]);
-            agent_attr(&mut out.target_attr, hist, t, k, &r);
+            out.inputs.target_valid.push(hist.valid[hist.at(k, t)]);
+            agent_attr(&mut out.inputs.target_attr, hist, t, k, &r);
         }
         // Ground truth from the 91-step arrays.
         for k in N_HIST..N_STEP {
@@ -280,9 +224,10 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
             let j = j as usize;
             let close = d[j] < 2000.0;
             for k in 0..N_HIST {
-                out.other_valid
+                out.inputs
+                    .other_valid
                     .push(j != t && hist.valid[hist.at(k, j)] && close && t_now);
-                agent_attr(&mut out.other_attr, hist, j, k, &r);
+                agent_attr(&mut out.inputs.other_attr, hist, j, k, &r);
             }
         }
         out.sel_other.extend_from_slice(&others);
@@ -295,7 +240,7 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
             let (mut lp, mut ld) = ([[0.0f32; N_PL_NODE]; 2], [[0.0f32; N_PL_NODE]; 2]);
             for k in 0..N_PL_NODE {
                 let at = m * N_PL_NODE + k;
-                out.map_valid.push(p.map.valid[at] && close && t_now);
+                out.inputs.map_valid.push(p.map.valid[at] && close && t_now);
                 let q = r.point(p.map.pos[at]);
                 let v = r.vector(p.map.dir[at]);
                 (lp[0][k], lp[1][k], ld[0][k], ld[1][k]) = (q[0], q[1], v[0], v[1]);
@@ -314,7 +259,7 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
                     row[18 + k - 1] = 0.0;
                 }
                 row[18 + k] = 1.0;
-                out.map_attr.extend_from_slice(&row);
+                out.inputs.map_attr.extend_from_slice(&row);
             }
         }
         out.sel_map.extend_from_slice(&maps);
@@ -331,7 +276,8 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
             for &l in &lights {
                 let l = l as usize;
                 let at = k * N_TL_STOP + l;
-                out.tl_valid
+                out.inputs
+                    .tl_valid
                     .push(tl.stop_valid[at] && d[l] < 1000.0 && t_now);
                 let f = mpa_pl(r.point(tl.stop_pos[at]), r.vector(tl.stop_dir[at]));
                 // [7 pose | 5 state one-hot | 11 step one-hot]
@@ -341,7 +287,7 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
                     *x = f32::from(u8::from(b));
                 }
                 row[12 + k] = 1.0;
-                out.tl_attr.extend_from_slice(&row);
+                out.inputs.tl_attr.extend_from_slice(&row);
             }
             out.sel_tl.extend_from_slice(&lights);
         }
@@ -356,161 +302,14 @@ pub fn preprocess(p: &PackedScene, opts: &PreprocessOptions) -> BInputs {
             let drop = rng.unit_f32() < dr.p;
             *v &= !drop;
         };
-        for (i, v) in out.target_valid.iter_mut().enumerate() {
+        for (i, v) in out.inputs.target_valid.iter_mut().enumerate() {
             if i % N_HIST != STEP_CURRENT {
                 keep(v);
             }
         }
-        out.other_valid.iter_mut().for_each(&mut keep);
-        out.tl_valid.iter_mut().for_each(&mut keep);
-        out.map_valid.iter_mut().for_each(&mut keep);
+        out.inputs.other_valid.iter_mut().for_each(&mut keep);
+        out.inputs.tl_valid.iter_mut().for_each(&mut keep);
+        out.inputs.map_valid.iter_mut().for_each(&mut keep);
     }
     out
-}
-
-impl BInputs {
-    /// The file of README 3.2 (S = 1), plus the model's forward names (`target_valid`, ...,
-    /// `ref_idx`, `gt_pos`: the fixture `b-inputs` layout that `redmotion infer --variant b`
-    /// reads) so that the same file feeds both the comparison and the network.
-    pub fn to_tensor_file(&self) -> TensorFile {
-        let t = N_TARGET;
-        let h = N_HIST;
-        let mut f = TensorFile::default();
-        let inputs = [
-            (
-                "target_valid",
-                Array::bool(&[1, t, h], self.target_valid.clone()),
-            ),
-            (
-                "target_type",
-                Array::bool(&[1, t, 3], self.target_type.clone()),
-            ),
-            (
-                "target_attr",
-                Array::f32(&[1, t, h, AGENT_ATTR], self.target_attr.clone()),
-            ),
-            (
-                "other_valid",
-                Array::bool(&[1, t, N_OTHER, h], self.other_valid.clone()),
-            ),
-            (
-                "other_attr",
-                Array::f32(&[1, t, N_OTHER, h, AGENT_ATTR], self.other_attr.clone()),
-            ),
-            (
-                "map_valid",
-                Array::bool(&[1, t, N_MAP, N_PL_NODE], self.map_valid.clone()),
-            ),
-            (
-                "map_attr",
-                Array::f32(&[1, t, N_MAP, N_PL_NODE, MAP_ATTR], self.map_attr.clone()),
-            ),
-            (
-                "tl_valid",
-                Array::bool(&[1, t, h, N_TL], self.tl_valid.clone()),
-            ),
-            (
-                "tl_attr",
-                Array::f32(&[1, t, h, N_TL, TL_ATTR], self.tl_attr.clone()),
-            ),
-        ];
-        for (name, a) in inputs {
-            f.insert(format!("input/{name}"), a.clone());
-            f.insert(name, a);
-        }
-        let refs = [
-            ("pos", Array::f32(&[1, t, 1, 2], self.ref_pos.clone())),
-            ("rot", Array::f32(&[1, t, 2, 2], self.ref_rot.clone())),
-            ("idx", Array::i64(&[1, t], self.ref_idx.clone())),
-            ("role", Array::bool(&[1, t, 3], self.ref_role.clone())),
-            ("type", Array::bool(&[1, t, 3], self.ref_type.clone())),
-            (
-                "valid",
-                Array::bool(&[1, t, N_FUTURE], self.gt_valid.clone()),
-            ),
-        ];
-        for (name, a) in refs {
-            if name == "valid" {
-                f.insert("gt/valid", a.clone());
-                f.insert("gt_valid", a);
-            } else {
-                f.insert(format!("ref/{name}"), a.clone());
-                f.insert(format!("ref_{name}"), a);
-            }
-        }
-        f.insert("ref/idx_n", Array::i64(&[1], vec![N_AGENT as i64]));
-        f.insert("ref_idx_n", Array::i64(&[], vec![N_AGENT as i64]));
-        let gts = [
-            ("pos", Array::f32(&[1, t, N_FUTURE, 2], self.gt_pos.clone())),
-            ("vel", Array::f32(&[1, t, N_FUTURE, 2], self.gt_vel.clone())),
-            ("spd", Array::f32(&[1, t, N_FUTURE, 1], self.gt_spd.clone())),
-            (
-                "yaw_bbox",
-                Array::f32(&[1, t, N_FUTURE, 1], self.gt_yaw_bbox.clone()),
-            ),
-            ("cmd", Array::bool(&[1, t, N_CMD], self.gt_cmd.clone())),
-        ];
-        for (name, a) in gts {
-            f.insert(format!("gt/{name}"), a.clone());
-            f.insert(format!("gt_{name}"), a);
-        }
-        f.insert(
-            "sel/target_indices",
-            Array::i64(&[1, t], self.ref_idx.clone()),
-        );
-        f.insert(
-            "sel/other_indices",
-            Array::i64(&[1, t, N_OTHER], self.sel_other.clone()),
-        );
-        f.insert(
-            "sel/map_indices",
-            Array::i64(&[1, t, N_MAP], self.sel_map.clone()),
-        );
-        f.insert(
-            "sel/tl_indices",
-            Array::i64(&[1, t, h, N_TL], self.sel_tl.clone()),
-        );
-        f.insert(
-            "meta/scenario_center",
-            Array::f32(&[2], self.scenario_center.to_vec()),
-        );
-        f.insert(
-            "meta/scenario_yaw",
-            Array::f32(&[1], vec![self.scenario_yaw]),
-        );
-        f.insert(
-            "meta/agent_object_id",
-            Array::i64(&[self.agent_object_id.len()], self.agent_object_id.clone()),
-        );
-        f.insert(
-            "meta/target_object_id",
-            Array::i64(&[1, t], self.target_object_id.clone()),
-        );
-        f.metadata
-            .insert("scenario_id".into(), self.scenario_id.clone());
-        f.metadata.insert(
-            "scenario_center".into(),
-            format!("[{}, {}]", self.scenario_center[0], self.scenario_center[1]),
-        );
-        f.metadata
-            .insert("scenario_yaw".into(), self.scenario_yaw.to_string());
-        f
-    }
-
-    /// Maps a target-frame point of target `t` (model output) back to the world frame: scene
-    /// frame p_s = R p + ref_pos, then world p_w = R(scenario_yaw) p_s + scenario_center
-    /// (float64 products and sums, README 3.5). As the reference's submission writer (hptr
-    /// `SubWOMD`), the cos / sin of the scene yaw are float32 values widened to float64.
-    pub fn to_world(&self, t: usize, p: [f64; 2]) -> [f64; 2] {
-        let r = &self.ref_rot[t * 4..t * 4 + 4];
-        let (r00, r01, r10, r11) = (r[0] as f64, r[1] as f64, r[2] as f64, r[3] as f64);
-        let sx = p[0] * r00 + p[1] * r01 + self.ref_pos[t * 2] as f64;
-        let sy = p[0] * r10 + p[1] * r11 + self.ref_pos[t * 2 + 1] as f64;
-        let (c, s) = cos_sin(self.scenario_yaw);
-        let (c, s) = (c as f64, s as f64);
-        [
-            sx * c - sy * s + self.scenario_center[0] as f64,
-            sx * s + sy * c + self.scenario_center[1] as f64,
-        ]
-    }
 }
