@@ -1,5 +1,6 @@
 //! Fuzzes the TFRecord framing and the Scenario / tf.Example decoders: any byte string must
-//! give records or typed errors, never a panic, an abort or an unbounded allocation.
+//! give records or typed errors, never a panic, an abort or an unbounded allocation; the
+//! Scenario decoder must agree with prost + `scenario_from_proto` on every payload.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -28,11 +29,23 @@ fuzz_target!(|data: &[u8]| {
     }
     // The raw bytes as a single record payload, past the framing checks.
     let record = scene::tfrecord::Record { index: 0, offset: 0, data: data.to_vec() };
-    let _ = scene::womd::decode_scenario(path, &record);
+    let ours = scene::womd::decode_scenario(path, &record);
     // The fault locator names a field wherever prost refuses the wire format, and never
     // claims a fault in bytes prost accepts.
     use prost::Message as _;
-    let prost_ok = scene::womd::proto::Scenario::decode(data).is_ok();
+    let msg = scene::womd::proto::Scenario::decode(data);
     let fault = scene::womd::locate::locate(data);
-    assert_eq!(prost_ok, fault.is_none(), "prost ok: {prost_ok}, locator: {fault:?}");
+    assert_eq!(msg.is_ok(), fault.is_none(), "prost ok: {}, locator: {fault:?}", msg.is_ok());
+    // The decoder accepts what prost + `scenario_from_proto` accept, with the same scene.
+    let theirs = msg.ok().and_then(|m| {
+        let named = m.scenario_id.as_deref().is_some_and(|id| !id.is_empty());
+        (named && !m.timestamps_seconds.is_empty())
+            .then(|| scene::womd::scenario_from_proto(&m).ok())
+            .flatten()
+    });
+    let ours = ours.ok();
+    if ours != theirs {
+        // (A NaN compares unequal to itself; Debug spells it the same on both sides.)
+        assert_eq!(format!("{ours:?}"), format!("{theirs:?}"), "the decoder and prost disagree");
+    }
 });

@@ -15,24 +15,17 @@ fn load(rel: &str) -> Option<Vec<u8>> {
     Some(std::fs::read(path).expect("read shared file"))
 }
 
-/// Tracks of every Scenario record of `bytes`, decoded by `decode`.
-fn tracks_decoded(
-    bytes: &[u8],
-    decode: fn(&std::path::Path, &Record) -> scene::Result<scene::Scenario>,
-) -> usize {
+/// Tracks of every Scenario record of `bytes`, decoded by `decode_scenario`.
+fn decode_all(bytes: &[u8]) -> usize {
     let path = std::path::Path::new("<bench>");
     RecordReader::new(path, bytes)
         .map(|r| {
-            decode(path, &r.expect("frame"))
+            scene::womd::decode_scenario(path, &r.expect("frame"))
                 .expect("decode")
                 .tracks
                 .len()
         })
         .sum()
-}
-
-fn decode_all(bytes: &[u8]) -> usize {
-    tracks_decoded(bytes, scene::womd::decode_scenario)
 }
 
 fn decode_examples(bytes: &[u8]) -> usize {
@@ -46,8 +39,16 @@ fn decode_examples(bytes: &[u8]) -> usize {
         .sum()
 }
 
+/// What the library decoded with before `wire` was the only decoder: prost's generated
+/// messages, then [`scenario_from_proto`]; kept here as the comparison.
 fn decode_all_prost(bytes: &[u8]) -> usize {
-    tracks_decoded(bytes, scene::womd::decode_scenario_prost)
+    let path = std::path::Path::new("<bench>");
+    RecordReader::new(path, bytes)
+        .map(|r| {
+            let msg = proto::Scenario::decode(r.expect("frame").data.as_slice()).expect("decode");
+            scenario_from_proto(&msg).expect("convert").tracks.len()
+        })
+        .sum()
 }
 
 /// (benchmark name, file under `../shared`, decoder returning the number of tracks).
@@ -90,8 +91,8 @@ fn bench(c: &mut Criterion) {
         });
         group.finish();
     }
-    // The two Scenario decoders on the same bytes, one core: the hand decoder (`womd::wire`,
-    // what `decode_scenario` runs) against prost + conversion (its fallback), and the prost
+    // The Scenario decoder on the same bytes, one core: the hand decoder (`womd::wire`, what
+    // `decode_scenario` runs) against prost + conversion (the library's decoder before), and the prost
     // path's parts: the framing and CRCs both pay, prost's decode into its generated structs,
     // and the conversion of those into the scene model (the copies a leaner prost path could
     // save at most).

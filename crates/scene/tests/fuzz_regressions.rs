@@ -1,6 +1,7 @@
 //! Inputs the fuzz targets (`fuzz/`) found, kept as regression tests: each goes through the
 //! same checks as `fuzz_targets/tfrecord_scenario.rs` (no panic; the fault locator agrees with
-//! prost on whether the wire format is sound).
+//! prost on whether the wire format is sound; the decoder agrees with prost +
+//! `scenario_from_proto`).
 
 use std::path::Path;
 
@@ -18,14 +19,25 @@ fn check(data: &[u8]) {
         offset: 0,
         data: data.to_vec(),
     };
-    let _ = scene::womd::decode_scenario(path, &record);
+    let ours = scene::womd::decode_scenario(path, &record).ok();
     let prost = scene::womd::proto::Scenario::decode(data);
     let fault = scene::womd::locate::locate(data);
     assert_eq!(
         prost.is_ok(),
         fault.is_none(),
         "prost: {:?}, locator: {fault:?}",
-        prost.err()
+        prost.as_ref().err()
+    );
+    let theirs = prost.ok().and_then(|m| {
+        let named = m.scenario_id.as_deref().is_some_and(|id| !id.is_empty());
+        (named && !m.timestamps_seconds.is_empty())
+            .then(|| scene::womd::scenario_from_proto(&m).ok())
+            .flatten()
+    });
+    assert_eq!(
+        format!("{ours:?}"),
+        format!("{theirs:?}"),
+        "the decoder and prost disagree"
     );
 }
 

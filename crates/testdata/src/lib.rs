@@ -4,6 +4,10 @@
 //! are never copied into the repository; tests read them in place. The rule every test follows:
 //! when `../shared` (or the requested file) is missing, a test **fails** if `CI=true` and
 //! otherwise **skips** with a printed notice. Use [`shared_file`] or the [`require_shared!`] macro.
+//!
+//! Also [`mutate::Mutator`]: seeded damage to encoded records, for decoder agreement tests.
+
+pub mod mutate;
 
 use std::path::{Path, PathBuf};
 

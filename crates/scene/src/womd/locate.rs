@@ -193,7 +193,7 @@ fn join(path: &str, name: &str) -> String {
 }
 
 /// prost's recursion limit: nested messages and groups below the top-level message.
-const RECURSION_LIMIT: u32 = 100;
+pub(super) const RECURSION_LIMIT: u32 = 100;
 
 /// Checks the message `b` (at `base` within the record) against `schema`; `budget` is what is
 /// left of prost's recursion limit at this message.
@@ -340,7 +340,7 @@ fn too_deep() -> String {
 
 /// Steps over an unknown field whose key was just read, as prost's `skip_field` does: any
 /// wire type but a stray end-group tag, groups up to their matching end tag.
-fn skip_unknown(
+pub(super) fn skip_unknown(
     b: &[u8],
     pos: &mut usize,
     number: u32,

@@ -13,57 +13,45 @@ use prost::Message;
 use crate::error::{Result, SceneError};
 use crate::scenario::Scenario;
 use crate::tfrecord::{Record, RecordReader, RecordWriter};
+use wire::WireFault;
 
 pub use convert::{scenario_from_proto, scenario_to_proto};
 
 /// Decodes one TFRecord payload into a [`Scenario`]; `path`/`record` give the error context.
 ///
-/// Well-formed records are read directly from the wire format (`wire`); anything that path
-/// does not accept goes through prost and [`scenario_from_proto`], which give the same scene or
-/// the error message.
+/// The record is read straight from the wire format (`wire`, which accepts what prost accepts
+/// and checks what [`scenario_from_proto`] checks). A record that is not a sound protobuf
+/// message is reported with the field path and byte where it breaks ([`locate`]); one that is
+/// sound but fails a check, with the element and field.
 pub fn decode_scenario(path: &Path, record: &Record) -> Result<Scenario> {
-    if let Ok(s) = wire::decode(&record.data) {
-        return Ok(s);
-    }
-    decode_scenario_prost(path, record)
-}
-
-/// The prost path of [`decode_scenario`] alone (what it falls back to when the hand decoder
-/// gives up); public for the decoder benchmark and for checks of the two paths' agreement.
-pub fn decode_scenario_prost(path: &Path, record: &Record) -> Result<Scenario> {
-    let msg = proto::Scenario::decode(record.data.as_slice()).map_err(|e| {
-        let hint = if tf_example::ExampleScene::decode(path, record).is_ok() {
-            " (the record is a WOMD v1.0 tf.Example: read it as a tf.Example file)"
-        } else {
-            ""
-        };
-        SceneError::Decode {
-            path: path.to_path_buf(),
-            record: record.index,
-            offset: record.offset,
-            message: "waymo.open_dataset.Scenario",
-            detail: format!("{}{hint}", fault_text(record, &e.to_string())),
-        }
-    })?;
-    // A record that happens to parse as protobuf but is something else (a tf.Example parses:
-    // its field 1 reads as packed `timestamps_seconds`) lacks the id every Scenario carries.
-    if msg.scenario_id.as_deref().is_none_or(str::is_empty) || msg.timestamps_seconds.is_empty() {
-        return Err(SceneError::Decode {
-            path: path.to_path_buf(),
-            record: record.index,
-            offset: record.offset,
-            message: "waymo.open_dataset.Scenario",
-            detail: "no scenario_id or no timestamps_seconds (is this a tf.Example file?)".into(),
-        });
-    }
-    scenario_from_proto(&msg).map_err(|what| SceneError::BadRecord {
+    let decode_error = |detail: String| SceneError::Decode {
         path: path.to_path_buf(),
         record: record.index,
         offset: record.offset,
-        what: format!(
-            "scenario {}: {what}",
-            msg.scenario_id.as_deref().unwrap_or("<no id>")
+        message: "waymo.open_dataset.Scenario",
+        detail,
+    };
+    wire::decode(&record.data).map_err(|fault| match fault {
+        WireFault::Malformed(words) => {
+            let hint = if tf_example::ExampleScene::decode(path, record).is_ok() {
+                " (the record is a WOMD v1.0 tf.Example: read it as a tf.Example file)"
+            } else {
+                ""
+            };
+            decode_error(format!("{}{hint}", fault_text(record, words)))
+        }
+        // A record that happens to parse as protobuf but is something else (a tf.Example
+        // parses: its field 1 reads as packed `timestamps_seconds`) lacks the id every
+        // Scenario carries.
+        WireFault::NotAScenario => decode_error(
+            "no scenario_id or no timestamps_seconds (is this a tf.Example file?)".into(),
         ),
+        WireFault::Invalid { id, what } => SceneError::BadRecord {
+            path: path.to_path_buf(),
+            record: record.index,
+            offset: record.offset,
+            what: format!("scenario {id}: {what}"),
+        },
     })
 }
 
