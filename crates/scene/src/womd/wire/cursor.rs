@@ -41,9 +41,21 @@ impl<'a> WireCursor<'a> {
         self.pos < self.b.len()
     }
 
-    /// LEB128, at most 10 bytes, the 10th at most 1 (prost's overflow rule).
+    /// LEB128, at most 10 bytes, the 10th at most 1 (prost's overflow rule). Keys and most
+    /// lengths and values are one byte: that case is small enough to inline at every call.
     #[inline]
     pub(super) fn varint(&mut self) -> WireResult<u64> {
+        if let Some(&byte) = self.b.get(self.pos)
+            && byte < 0x80
+        {
+            self.pos += 1;
+            return Ok(u64::from(byte));
+        }
+        self.longer_varint()
+    }
+
+    #[inline(never)]
+    fn longer_varint(&mut self) -> WireResult<u64> {
         let mut v = 0u64;
         for i in 0..10 {
             let byte = *self.b.get(self.pos).ok_or(TRUNCATED)?;
