@@ -36,6 +36,19 @@ use crate::rng::Rng;
 pub use crate::source::RecordKind;
 use crate::tensor::take_rows;
 
+/// Computes and drops the next `n` batches of `stream` (what `resume` skips); stops early at
+/// the end of the epoch.
+fn skip_batches<T>(stream: &mut impl Iterator<Item = Result<T>>, n: u64) -> Result<()> {
+    for _ in 0..n {
+        match stream.next() {
+            Some(Ok(_)) => {}
+            Some(Err(e)) => return Err(e),
+            None => break,
+        }
+    }
+    Ok(())
+}
+
 /// Configuration of [`ABatchStream`].
 #[derive(Debug, Clone)]
 pub struct StreamConfig {
@@ -391,13 +404,7 @@ impl ABatchStream {
     pub fn resume(mut cfg: StreamConfig, pos: StreamPosition) -> Result<Self> {
         cfg.epoch = pos.epoch;
         let mut s = Self::new(cfg)?;
-        for _ in 0..pos.batches {
-            match s.next() {
-                Some(Ok(_)) => {}
-                Some(Err(e)) => return Err(e),
-                None => break,
-            }
-        }
+        skip_batches(&mut s, pos.batches)?;
         Ok(s)
     }
 
@@ -546,13 +553,7 @@ impl BBatchStream {
     pub fn resume(mut cfg: BStreamConfig, pos: StreamPosition) -> Result<Self> {
         cfg.epoch = pos.epoch;
         let mut s = Self::new(cfg)?;
-        for _ in 0..pos.batches {
-            match s.next() {
-                Some(Ok(_)) => {}
-                Some(Err(e)) => return Err(e),
-                None => break,
-            }
-        }
+        skip_batches(&mut s, pos.batches)?;
         Ok(s)
     }
 

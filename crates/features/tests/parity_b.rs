@@ -187,22 +187,28 @@ fn stage2_preprocessing_matches_reference() {
         testdata::require_shared!("fixtures/features/b");
         return;
     };
-    let mut errors = Vec::new();
-    for (_, _, packed, inputs) in &cases {
-        let p = PackedScene::read(packed).unwrap();
-        let ours = preprocess(&p, &PreprocessOptions::default()).scene_file(0);
-        let want = TensorFile::read(inputs).unwrap();
-        errors.extend(compare(
-            &inputs.file_name().unwrap().to_string_lossy(),
-            &ours,
-            &want,
-            &[],
-            1e-4,
-            1e-5,
-            &inputs_mask,
-        ));
-    }
+    let errors: Vec<String> = cases
+        .iter()
+        .flat_map(|(_, _, packed, inputs)| {
+            compare_inputs(&PackedScene::read(packed).unwrap(), inputs)
+        })
+        .collect();
     assert!(errors.is_empty(), "{}", errors.join("\n"));
+}
+
+/// Stage 2 of `p` against the reference's `*.inputs.safetensors` at `inputs`: the differences.
+fn compare_inputs(p: &PackedScene, inputs: &std::path::Path) -> Vec<String> {
+    let ours = preprocess(p, &PreprocessOptions::default()).scene_file(0);
+    let want = TensorFile::read(inputs).unwrap();
+    compare(
+        &inputs.file_name().unwrap().to_string_lossy(),
+        &ours,
+        &want,
+        &[],
+        1e-4,
+        1e-5,
+        &inputs_mask,
+    )
 }
 
 #[test]
@@ -211,22 +217,13 @@ fn raw_scenario_to_inputs_matches_reference() {
         testdata::require_shared!("fixtures/features/b");
         return;
     };
-    let mut errors = Vec::new();
-    for (input, index, _, inputs) in &cases {
-        let s = scenario(input, *index);
-        let p = pack_scenario(&s, &PackOptions::default()).unwrap();
-        let ours = preprocess(&p, &PreprocessOptions::default()).scene_file(0);
-        let want = TensorFile::read(inputs).unwrap();
-        errors.extend(compare(
-            &inputs.file_name().unwrap().to_string_lossy(),
-            &ours,
-            &want,
-            &[],
-            1e-4,
-            1e-5,
-            &inputs_mask,
-        ));
-    }
+    let errors: Vec<String> = cases
+        .iter()
+        .flat_map(|(input, index, _, inputs)| {
+            let s = scenario(input, *index);
+            compare_inputs(&pack_scenario(&s, &PackOptions::default()).unwrap(), inputs)
+        })
+        .collect();
     assert!(errors.is_empty(), "{}", errors.join("\n"));
 }
 
