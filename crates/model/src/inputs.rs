@@ -1,10 +1,12 @@
-//! The networks' inputs: plain arrays (variant A's [`ModelAInputs`]; variant B's are the
-//! features crate's [`BNetworkInputs`], part of its `BBatch`), read from fixture tensors, and
-//! beside each the one conversion into device tensors ([`ModelAInputs::to_batch`] ->
-//! [`ATensors`], [`BTensors::new`] -> [`BTensors`]).
+//! The networks' inputs: plain arrays (variant A's [`ModelAInputs`], made from a features
+//! `ABatch` by [`ModelAInputs::from_batch`]; variant B's are the features crate's
+//! [`BNetworkInputs`], part of its `BBatch`), read from fixture tensors, and beside each the one
+//! conversion into device tensors ([`ModelAInputs::to_batch`] -> [`ATensors`],
+//! [`BTensors::new`] -> [`BTensors`]).
 
 use burn::tensor::{Device, Int, Tensor};
 use features::b::batch::BNetworkInputs;
+use features::stream::ABatch;
 
 use crate::config::{ModelAConfig, ModelBConfig};
 use crate::error::{ModelError, Result};
@@ -61,6 +63,22 @@ impl ModelAInputs {
         "ego_idxs_semantic_embedding",
         "ego_pos_src_tokens",
     ];
+
+    /// The network's inputs of a features batch (with its RBT view B when the batch has one;
+    /// view B keeps the token types of view A).
+    pub fn from_batch(b: &ABatch) -> Self {
+        ModelAInputs {
+            batch: b.size,
+            n_tokens: b.max_len,
+            env_idx: b.env_idx.clone(),
+            env_pos: b.env_pos.clone(),
+            env_mask: b.env_mask.clone(),
+            env_idx_b: b.env_pos_b.as_ref().map(|_| b.env_idx.clone()),
+            env_pos_b: b.env_pos_b.clone(),
+            ego_idx: b.ego_idx.clone(),
+            ego_pos: b.ego_pos.clone(),
+        }
+    }
 
     /// Read from tensors named like the fixtures' `a-inputs` (view B optional).
     pub fn from_tensors(map: &TensorMap) -> Result<Self> {

@@ -9,6 +9,7 @@ use features::a::example::ExampleArrays;
 use features::a::sample::{AOptions, ASample, a_samples};
 use features::a::tokens::TokenOptions;
 use features::a::vectorize::TargetSelection;
+use features::stream::ABatch;
 use model::baseline::BaselineModel;
 use model::{Device, ModelAInputs, RedMotionA};
 use scene::Scenario;
@@ -154,7 +155,7 @@ impl ModelAPredictor {
         a_samples(&arrays, &opts).map_err(wrap)
     }
 
-    /// Network inputs of `samples` padded to a common length.
+    /// Network inputs of `samples` padded to a common length (the rows training reads).
     fn inputs(&self, samples: &[&ASample]) -> ModelAInputs {
         let n = samples
             .iter()
@@ -162,20 +163,8 @@ impl ModelAPredictor {
             .max()
             .unwrap_or(0)
             .max(self.tokens.max_len);
-        let mut x = ModelAInputs {
-            batch: samples.len(),
-            n_tokens: n,
-            ..Default::default()
-        };
-        for s in samples {
-            let p = s.env.padded(n);
-            x.env_idx.extend(&p.idx);
-            x.env_pos.extend(p.pos.iter().flatten());
-            x.env_mask.extend(&p.mask);
-            x.ego_idx.extend(&s.ego.idx);
-            x.ego_pos.extend(s.ego.pos.iter().flatten());
-        }
-        x
+        let rows: Vec<ABatch> = samples.iter().map(|s| ABatch::of_sample(s, n)).collect();
+        ModelAInputs::from_batch(&ABatch::concat(&rows.iter().collect::<Vec<_>>()))
     }
 
     /// Forward of one chunk of samples -> per sample its modes (world frame, sorted by

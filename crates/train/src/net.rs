@@ -270,7 +270,7 @@ pub fn baseline_forward_loss(
     training: bool,
 ) -> Result<(Tensor<2>, Tensor<4>, Tensor<1>)> {
     let c = m.config();
-    let x = m.to_batch(&a_inputs(b), device)?;
+    let x = m.to_batch(&ModelAInputs::from_batch(b), device)?;
     let out = if training {
         m.forward_train(&x)
     } else {
@@ -291,7 +291,7 @@ pub fn baseline_pretrain_loss(
     device: &Device,
     training: bool,
 ) -> Result<model::pretrain::PretrainLoss> {
-    let x = m.to_batch(&a_inputs(b), device)?;
+    let x = m.to_batch(&ModelAInputs::from_batch(b), device)?;
     Ok(m.pretrain_loss(&x, training)?)
 }
 
@@ -307,24 +307,8 @@ pub fn a_pretrain_loss(
             "pre-training batches need the RBT view B (data.rbt_view = true)".into(),
         ));
     }
-    let x = a_inputs(b).to_batch(m.config(), device)?;
+    let x = ModelAInputs::from_batch(b).to_batch(m.config(), device)?;
     Ok(m.pretrain_loss(&x, training)?)
-}
-
-/// Model-A inputs of a batch (with its RBT view B when the batch has one).
-pub fn a_inputs(b: &ABatch) -> ModelAInputs {
-    ModelAInputs {
-        batch: b.size,
-        n_tokens: b.max_len,
-        env_idx: b.env_idx.clone(),
-        env_pos: b.env_pos.clone(),
-        env_mask: b.env_mask.clone(),
-        // view B keeps the token types of view A
-        env_idx_b: b.env_pos_b.as_ref().map(|_| b.env_idx.clone()),
-        env_pos_b: b.env_pos_b.clone(),
-        ego_idx: b.ego_idx.clone(),
-        ego_pos: b.ego_pos.clone(),
-    }
 }
 
 /// Ground truth and availability at the predicted steps.
@@ -364,7 +348,7 @@ pub fn a_forward_loss(
     training: bool,
 ) -> Result<(AOutput, Tensor<1>)> {
     let c = m.config();
-    let x = a_inputs(b).to_batch(c, device)?;
+    let x = ModelAInputs::from_batch(b).to_batch(c, device)?;
     let out = if training {
         m.forward_train(&x)
     } else {
