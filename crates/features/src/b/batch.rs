@@ -81,13 +81,14 @@ impl BNetworkInputs {
         fn cat<T: Copy>(parts: &[&BNetworkInputs], f: impl Fn(&BNetworkInputs) -> &[T]) -> Vec<T> {
             parts.iter().flat_map(|p| f(p).iter().copied()).collect()
         }
-        let first = parts.first().copied().cloned().unwrap_or_default();
+        // The sizes of the first part (its arrays are not copied for that).
+        let size = |f: fn(&BNetworkInputs) -> usize| parts.first().map_or(0, |p| f(p));
         BNetworkInputs {
             scenes: parts.iter().map(|p| p.scenes).sum(),
-            n_target: first.n_target,
-            n_other: first.n_other,
-            n_map: first.n_map,
-            n_tl: first.n_tl,
+            n_target: size(|p| p.n_target),
+            n_other: size(|p| p.n_other),
+            n_map: size(|p| p.n_map),
+            n_tl: size(|p| p.n_tl),
             target_valid: cat(parts, |p| &p.target_valid),
             target_type: cat(parts, |p| &p.target_type),
             target_attr: cat(parts, |p| &p.target_attr),

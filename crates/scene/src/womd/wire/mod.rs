@@ -183,15 +183,13 @@ fn check(
         .sdc
         .map(|v| index(v, &|| "sdc_track_index".into()))
         .transpose()?;
-    let mut checks = Findings::default();
     for (i, &(t, d)) in top.required.iter().enumerate() {
         let track_index = index(t, &|| format!("tracks_to_predict[{i}].track_index"))?;
-        let difficulty = checks.enum_value(d, Difficulty::from_i32, || {
-            format!("tracks_to_predict[{i}].difficulty")
-        });
-        if let Some(what) = checks.0.take() {
-            return Err(invalid(what));
-        }
+        let difficulty = Difficulty::from_i32(d).ok_or_else(|| {
+            invalid(format!(
+                "tracks_to_predict[{i}].difficulty: enum value {d} is not defined"
+            ))
+        })?;
         s.tracks_to_predict.push(RequiredPrediction {
             track_index,
             difficulty,
