@@ -193,6 +193,9 @@ impl Settings {
     pub fn small() -> Self {
         let mut base = TrainConfig::demo_small();
         base.preset = "label-efficiency-small".into();
+        // Table 1 compares pre-training methods under the reference's own loss (unit variance),
+        // not the demo's σ.
+        base.loss = train::config::LossConfig::default();
         base.data.max_tokens = 128;
         if let ModelConfig::A(m) = &mut base.model {
             m.mae_tokens = 128;

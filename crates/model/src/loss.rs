@@ -22,11 +22,31 @@ pub fn motion_cnn_nll(
     logits: Tensor<2>,
     avail: Tensor<2>,
 ) -> Tensor<1> {
+    mixture_nll(gt, traj, logits, avail, 1.0)
+}
+
+/// The mixture NLL of [`motion_cnn_nll`] with each mode an isotropic Gaussian of standard
+/// deviation `sigma_m` (metres) at every point, without the constant `T·log 2πσ²`:
+/// `−log Σ_k softmax(logits)_k · exp(−Σ_t avail_t ‖y_t − μ_k,t‖² / 2σ²)`.
+///
+/// `sigma_m = 1` is the reference's loss, exactly (the same operations). With errors of many
+/// metres, unit variance makes each sample's posterior over the modes one-hot: only the
+/// closest mode learns from it and the confidences learn to name that mode. A larger σ
+/// spreads the posterior over the modes near the truth, so that they, and the confidences,
+/// learn from every sample they nearly explain.
+/// gt: [B, T, 2], traj: [B, K, T, 2], logits: [B, K], avail: [B, T] (0/1) -> [B]
+pub fn mixture_nll(
+    gt: Tensor<3>,
+    traj: Tensor<4>,
+    logits: Tensor<2>,
+    avail: Tensor<2>,
+    sigma_m: f32,
+) -> Tensor<1> {
     let [b, t, _] = gt.dims();
     let k = traj.dims()[1];
     let diff = (gt.unsqueeze_dim::<4>(1) - traj) * avail.reshape([b, 1, t, 1]);
     let err = diff.square().sum_dim(3).sum_dim(2).reshape([b, k]);
-    let e = log_softmax(logits, 1) - err.mul_scalar(0.5);
+    let e = log_softmax(logits, 1) - err.mul_scalar(0.5 / (sigma_m * sigma_m));
     neg_logsumexp(e)
 }
 
@@ -213,4 +233,67 @@ pub fn hptr_nll(
         pos_nll_sum,
         conf_ce: ce,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `mixture_nll` against its formula on the host, for two σ; σ = 1 is `motion_cnn_nll`.
+    #[test]
+    fn mixture_nll_is_the_isotropic_gaussian_mixture() {
+        let device = crate::cpu();
+        let (b, k, t) = (2usize, 3usize, 4usize);
+        let gt: Vec<f32> = (0..b * t * 2)
+            .map(|i| (i as f32 * 0.37).sin() * 3.0)
+            .collect();
+        let traj: Vec<f32> = (0..b * k * t * 2)
+            .map(|i| (i as f32 * 0.91).cos() * 4.0)
+            .collect();
+        let logits: Vec<f32> = (0..b * k).map(|i| i as f32 * 0.3 - 0.5).collect();
+        // the second sample's last step is unavailable
+        let avail: Vec<f32> = (0..b * t).map(|i| f32::from(i != b * t - 1)).collect();
+        let run = |sigma: f32| -> Vec<f32> {
+            crate::to_vec(mixture_nll(
+                from_host(gt.clone(), [b, t, 2], &device),
+                from_host(traj.clone(), [b, k, t, 2], &device),
+                from_host(logits.clone(), [b, k], &device),
+                from_host(avail.clone(), [b, t], &device),
+                sigma,
+            ))
+        };
+        for sigma in [1.0f32, 3.0] {
+            let got = run(sigma);
+            for bi in 0..b {
+                let lg = &logits[bi * k..(bi + 1) * k];
+                let norm = lg.iter().map(|&l| (l as f64).exp()).sum::<f64>();
+                let mut like = 0.0f64;
+                for ki in 0..k {
+                    let mut err = 0.0f64;
+                    for s in 0..t {
+                        for c in 0..2 {
+                            let d =
+                                gt[(bi * t + s) * 2 + c] - traj[((bi * k + ki) * t + s) * 2 + c];
+                            err += (avail[bi * t + s] * d * d) as f64;
+                        }
+                    }
+                    let sd = sigma as f64;
+                    like += (lg[ki] as f64).exp() / norm * (-err / (2.0 * sd * sd)).exp();
+                }
+                let want = -like.ln();
+                assert!(
+                    (got[bi] as f64 - want).abs() < 1e-4 * want.abs().max(1.0),
+                    "sigma {sigma}, sample {bi}: {} vs {want}",
+                    got[bi]
+                );
+            }
+        }
+        let reference = crate::to_vec(motion_cnn_nll(
+            from_host(gt.clone(), [b, t, 2], &device),
+            from_host(traj.clone(), [b, k, t, 2], &device),
+            from_host(logits.clone(), [b, k], &device),
+            from_host(avail.clone(), [b, t], &device),
+        ));
+        assert_eq!(run(1.0), reference);
+    }
 }

@@ -26,7 +26,7 @@ fn bench_preset(c: &mut Criterion, name: &str, batch: usize) {
                 n,
                 &mut optim,
                 &b,
-                train::config::Objective::Motion,
+                train::net::StepLoss::of(&config),
                 1e-4,
                 config.optimizer.grad_clip_norm,
                 &device,

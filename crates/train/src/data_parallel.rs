@@ -32,7 +32,9 @@ use model::device::DeviceSpec;
 
 use crate::config::Objective;
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, TrainedNetwork, a_forward_loss, baseline_forward_loss, clip_global_norm};
+use crate::net::{
+    Batch, StepLoss, TrainedNetwork, a_forward_loss, baseline_forward_loss, clip_global_norm,
+};
 
 /// Why a pre-training run cannot be data parallel.
 pub const PRETRAIN_ON_SEVERAL_DEVICES: &str = "pre-training on several devices is not supported: \
@@ -167,22 +169,22 @@ struct ShardLoss {
 fn shard_loss(
     net: &TrainedNetwork,
     batch: &Batch,
-    objective: Objective,
+    loss: StepLoss,
     device: &Device,
 ) -> Result<ShardLoss> {
-    if objective == Objective::Pretrain {
+    if loss.objective == Objective::Pretrain {
         return Err(TrainError::Config(PRETRAIN_ON_SEVERAL_DEVICES.into()));
     }
     match (net, batch) {
         (TrainedNetwork::A(m), Batch::A(b)) => {
-            let nll = a_forward_loss(m, b, device, true)?.1;
+            let nll = a_forward_loss(m, b, loss.mixture_sigma_m, device, true)?.1;
             Ok(ShardLoss {
                 sums: vec![nll.sum()],
                 counts: vec![b.size as f64],
             })
         }
         (TrainedNetwork::Baseline(m), Batch::A(b)) => {
-            let nll = baseline_forward_loss(m, b, device, true)?.2;
+            let nll = baseline_forward_loss(m, b, loss.mixture_sigma_m, device, true)?.2;
             Ok(ShardLoss {
                 sums: vec![nll.sum()],
                 counts: vec![b.size as f64],
@@ -244,14 +246,14 @@ pub fn sharded_train_step(
     net: TrainedNetwork,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
-    objective: Objective,
+    loss: StepLoss,
     lr: f64,
     clip: Option<f32>,
     replicas: &Replicas,
 ) -> Result<(TrainedNetwork, f32, f64)> {
     let main = replicas.main();
     if replicas.len() == 1 {
-        return crate::net::train_step(net, optim, batch, objective, lr, clip, main);
+        return crate::net::train_step(net, optim, batch, loss, lr, clip, main);
     }
     let work: Vec<(TrainedNetwork, Batch, Device)> = shard_ranges(batch.size(), replicas.len())
         .into_iter()
@@ -264,7 +266,7 @@ pub fn sharded_train_step(
     let threaded = replicas.threaded();
     // Phase 1: every forward, so that the global counts are known.
     let forwards = each(threaded, work, |_, (replica, shard, d)| {
-        let l = shard_loss(&replica, &shard, objective, &d)?;
+        let l = shard_loss(&replica, &shard, loss, &d)?;
         Ok((replica, l))
     })?;
     let parts = forwards.first().map_or(0, |(_, l)| l.counts.len());

@@ -211,6 +211,26 @@ pub(crate) fn clip_global_norm<M: Module>(
     norm
 }
 
+/// What a training or validation step minimises: the run's objective and the motion loss's
+/// settings ([`crate::config::LossConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepLoss {
+    /// Motion prediction or pre-training.
+    pub objective: Objective,
+    /// σ (m) of the MotionCNN mixture NLL of variant A and the baseline.
+    pub mixture_sigma_m: f32,
+}
+
+impl StepLoss {
+    /// The objective and loss settings of `config`.
+    pub fn of(config: &crate::config::TrainConfig) -> Self {
+        Self {
+            objective: config.objective,
+            mixture_sigma_m: config.loss.mixture_sigma_m as f32,
+        }
+    }
+}
+
 /// One optimiser step on `batch`: forward, loss (mean over samples), backward, optional
 /// global-norm clipping, AdamW update at `lr`. Returns the updated network, the loss and
 /// the gradient norm before clipping. A non-finite loss is returned without updating
@@ -219,14 +239,15 @@ pub fn train_step(
     net: TrainedNetwork,
     optim: &mut ModuleOptimizer,
     batch: &Batch,
-    objective: Objective,
+    loss: StepLoss,
     lr: f64,
     clip: Option<f32>,
     device: &Device,
 ) -> Result<(TrainedNetwork, f32, f64)> {
-    let (loss, state) = match (&net, batch, objective) {
+    let sigma = loss.mixture_sigma_m;
+    let (loss, state) = match (&net, batch, loss.objective) {
         (TrainedNetwork::A(m), Batch::A(b), Objective::Motion) => {
-            (a_forward_loss(m, b, device, true)?.1.mean(), None)
+            (a_forward_loss(m, b, sigma, device, true)?.1.mean(), None)
         }
         (TrainedNetwork::A(m), Batch::A(b), Objective::Pretrain) => {
             let p = a_pretrain_loss(m, b, device, true)?;
@@ -236,9 +257,10 @@ pub fn train_step(
             crate::variant_b::b_forward_loss(m, b, device, true)?.1.loss,
             None,
         ),
-        (TrainedNetwork::Baseline(m), Batch::A(b), Objective::Motion) => {
-            (baseline_forward_loss(m, b, device, true)?.2.mean(), None)
-        }
+        (TrainedNetwork::Baseline(m), Batch::A(b), Objective::Motion) => (
+            baseline_forward_loss(m, b, sigma, device, true)?.2.mean(),
+            None,
+        ),
         (TrainedNetwork::Baseline(m), Batch::A(b), Objective::Pretrain) => {
             let p = baseline_pretrain_loss(m, b, device, true)?;
             (p.loss, p.state)
@@ -261,11 +283,13 @@ pub fn train_step(
     Ok((net.step(optim, lr, grads).after_step(state), loss_v, norm))
 }
 
-/// Forward the baseline on a variant-A batch and its MotionCNN NLL per sample (spec 4A).
+/// Forward the baseline on a variant-A batch and its MotionCNN NLL per sample (spec 4A; σ
+/// `sigma_m`, 1 = the reference).
 /// -> (conf_logits [B, K], traj [B, K, P, 2], nll [B])
 pub fn baseline_forward_loss(
     m: &BaselineModel,
     b: &ABatch,
+    sigma_m: f32,
     device: &Device,
     training: bool,
 ) -> Result<(Tensor<2>, Tensor<4>, Tensor<1>)> {
@@ -280,7 +304,7 @@ pub fn baseline_forward_loss(
     let p = a.len() / b.size;
     let gt = Tensor::<3>::from_data(TensorData::new(g, [b.size, p, 2]), device);
     let av = Tensor::<2>::from_data(TensorData::new(a, [b.size, p]), device);
-    let nll = model::loss::motion_cnn_nll(gt, out.traj.clone(), out.conf_logits.clone(), av);
+    let nll = model::loss::mixture_nll(gt, out.traj.clone(), out.conf_logits.clone(), av, sigma_m);
     Ok((out.conf_logits, out.traj, nll))
 }
 
@@ -338,12 +362,14 @@ pub fn targets_at(b: &ABatch, steps: &[usize]) -> Result<(Vec<f32>, Vec<f32>)> {
     Ok((g, a))
 }
 
-/// Forward model A on a batch and its MotionCNN NLL per sample (spec 4A) on the subsampled
-/// ground truth; `training` runs the training forward (dropout at the configured rates).
+/// Forward model A on a batch and its MotionCNN NLL per sample (spec 4A; σ `sigma_m`, 1 = the
+/// reference) on the subsampled ground truth; `training` runs the training forward (dropout
+/// at the configured rates).
 /// -> (output, nll [B])
 pub fn a_forward_loss(
     m: &RedMotionA,
     b: &ABatch,
+    sigma_m: f32,
     device: &Device,
     training: bool,
 ) -> Result<(AOutput, Tensor<1>)> {
@@ -358,6 +384,6 @@ pub fn a_forward_loss(
     let p = a.len() / b.size;
     let gt = Tensor::<3>::from_data(TensorData::new(g, [b.size, p, 2]), device);
     let av = Tensor::<2>::from_data(TensorData::new(a, [b.size, p]), device);
-    let nll = model::loss::motion_cnn_nll(gt, out.traj.clone(), out.conf_logits.clone(), av);
+    let nll = model::loss::mixture_nll(gt, out.traj.clone(), out.conf_logits.clone(), av, sigma_m);
     Ok((out, nll))
 }

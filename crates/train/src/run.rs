@@ -19,7 +19,7 @@ use crate::data::{DataSource, StreamPosition, TrainData};
 use crate::data_parallel::{PRETRAIN_ON_SEVERAL_DEVICES, Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
 use crate::loader::BatchLoader;
-use crate::net::{TrainedNetwork, adamw};
+use crate::net::{StepLoss, TrainedNetwork, adamw};
 use crate::schedule::SchedulerState;
 use crate::validate::{ValMetrics, validate};
 
@@ -225,7 +225,7 @@ impl Trainer<'_> {
             net,
             loader,
             self.config.validation.max_batches,
-            self.config.objective,
+            StepLoss::of(self.config),
             &self.base,
         )?
         else {
@@ -500,7 +500,7 @@ pub fn run(
                 net,
                 &mut t.optim,
                 &batch,
-                config.objective,
+                StepLoss::of(config),
                 lr,
                 clip,
                 &replicas,

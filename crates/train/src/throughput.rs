@@ -13,7 +13,7 @@ use crate::config::{Objective, TrainConfig};
 use crate::data::synthetic_rows;
 use crate::data_parallel::{Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
-use crate::net::{Batch, TrainedNetwork, adamw};
+use crate::net::{Batch, StepLoss, TrainedNetwork, adamw};
 
 /// What to measure.
 #[derive(Debug, Clone)]
@@ -210,7 +210,10 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
             current,
             &mut optim,
             &batch,
-            Objective::Motion,
+            StepLoss {
+                objective: Objective::Motion,
+                ..StepLoss::of(&config)
+            },
             lr,
             clip,
             &replicas,

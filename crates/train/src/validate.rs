@@ -14,7 +14,7 @@ use crate::data::DataSource;
 use crate::error::{Result, TrainError};
 use crate::loader::BatchLoader;
 use crate::net::{
-    Batch, TrainedNetwork, a_forward_loss, a_pretrain_loss, baseline_forward_loss,
+    Batch, StepLoss, TrainedNetwork, a_forward_loss, a_pretrain_loss, baseline_forward_loss,
     baseline_pretrain_loss,
 };
 
@@ -113,12 +113,12 @@ struct Sums {
 }
 
 /// Evaluate `net` (in validation mode, no autodiff) on the loader's batches (at most
-/// `max_batches`, 0 = all) for `objective`.
+/// `max_batches`, 0 = all) for `loss` (its objective; the motion loss at its settings).
 pub(crate) fn validate(
     net: &TrainedNetwork,
     loader: &mut BatchLoader,
     max_batches: usize,
-    objective: Objective,
+    loss: StepLoss,
     device: &model::Device,
 ) -> Result<Option<ValMetrics>> {
     let a_model = match net {
@@ -135,7 +135,7 @@ pub(crate) fn validate(
     while let Some(b) = loader.next_batch() {
         match (b?, net) {
             (Batch::A(b), _) => {
-                if objective == Objective::Pretrain {
+                if loss.objective == Objective::Pretrain {
                     // a fixed device seed: random masks are the same at every validation
                     device.seed(0x5a1d ^ batches as u64);
                     let p = match (&a_model, &base_model) {
@@ -149,7 +149,8 @@ pub(crate) fn validate(
                     let out = match (&a_model, &base_model) {
                         (Some(m), _) => {
                             let c = m.config();
-                            let (out, nll) = a_forward_loss(m, &b, device, false)?;
+                            let (out, nll) =
+                                a_forward_loss(m, &b, loss.mixture_sigma_m, device, false)?;
                             MotionOut {
                                 traj: model::to_vec(out.traj),
                                 logits: model::to_vec(out.conf_logits),
@@ -161,7 +162,8 @@ pub(crate) fn validate(
                         }
                         (_, Some(m)) => {
                             let c = m.config();
-                            let (logits, traj, nll) = baseline_forward_loss(m, &b, device, false)?;
+                            let (logits, traj, nll) =
+                                baseline_forward_loss(m, &b, loss.mixture_sigma_m, device, false)?;
                             MotionOut {
                                 traj: model::to_vec(traj),
                                 logits: model::to_vec(logits),
@@ -196,7 +198,7 @@ pub(crate) fn validate(
         return Ok(None);
     }
     let n = s.n as f64;
-    if objective == Objective::Pretrain {
+    if loss.objective == Objective::Pretrain {
         return Ok(Some(ValMetrics {
             val_loss: s.loss / n,
             min_ade: f64::NAN,
@@ -264,7 +266,11 @@ pub fn evaluate(
     dc.rbt_view = false;
     let b = matches!(net, TrainedNetwork::B(_));
     let mut loader = BatchLoader::new(source, &dc, config.seed, false, b)?;
-    validate(net, &mut loader, max_batches, Objective::Motion, device)
+    let loss = StepLoss {
+        objective: Objective::Motion,
+        ..StepLoss::of(config)
+    };
+    validate(net, &mut loader, max_batches, loss, device)
 }
 
 /// Seconds per track step (10 Hz).

@@ -21,6 +21,9 @@ fn tiny_config() -> TrainConfig {
     m.horizon = 20;
     m.subsampling = 5;
     c.model = ModelConfig::A(m);
+    // The reference's loss: at the demo's σ = 3 m the NLL's constant part (the confidences'
+    // log-softmax) is a larger share, and the learning check below is calibrated at σ = 1.
+    c.loss = train::config::LossConfig::default();
     c.data.batch_size = 4;
     c.data.max_tokens = 64;
     c.data.targets = Targets::AllValidNow;

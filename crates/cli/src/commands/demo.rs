@@ -28,7 +28,7 @@ pub struct Args {
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
     /// Training steps (default: the preset's `limits.max_steps`, 3000 for variant A and 700
-    /// for B: about 3.5 and 4 minutes on a 2-core VM); the cosine schedule's `t_max` follows
+    /// for B: 4 to 6 and 4 to 7 minutes on a 2-core VM); the cosine schedule's `t_max` follows
     /// unless `--set schedule.t_max=...` is given.
     #[arg(long)]
     pub steps: Option<u64>,
@@ -42,8 +42,10 @@ pub struct Args {
     /// Synthetic validation scenes (best-checkpoint selection).
     #[arg(long, default_value_t = 40)]
     pub val_scenes: usize,
-    /// Synthetic held-out scenes (the reported metrics).
-    #[arg(long, default_value_t = 100)]
+    /// Synthetic held-out scenes (the reported metrics). 400 scenes hold about 35 cyclists and
+    /// 450 pedestrians to predict (100 held 9 and 115): each class is a third of the metrics'
+    /// mean, so fewer scenes make the report a matter of luck.
+    #[arg(long, default_value_t = 400)]
     pub heldout_scenes: usize,
     /// Held-out scenes rendered with predictions.
     #[arg(long, default_value_t = 4)]

@@ -43,6 +43,16 @@ impl TrainConfig {
         if !(f > 0.0 && f <= 1.0) {
             return bad(format!("data.train_fraction must lie in (0, 1], got {f}"));
         }
+        let sigma = self.loss.mixture_sigma_m;
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return bad(format!("loss.mixture_sigma_m must be > 0, got {sigma}"));
+        }
+        if matches!(self.model, ModelConfig::B(_)) && sigma != 1.0 {
+            return bad(format!(
+                "loss.mixture_sigma_m = {sigma} is a setting of the MotionCNN NLL (variant A and \
+                 the baseline); variant B's HPTR NLL learns its scales"
+            ));
+        }
         if self.objective == Objective::Pretrain {
             match &self.model {
                 ModelConfig::A(a) if a.projector != Projector::None => {}

@@ -125,6 +125,31 @@ pub enum Objective {
     Pretrain,
 }
 
+/// Settings of the motion loss.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossConfig {
+    /// Variant A and the baseline: the standard deviation in metres of every mode's isotropic
+    /// Gaussian in the MotionCNN mixture NLL ([`model::loss::mixture_nll`]). 1 is the
+    /// reference's unit variance. Variant B's HPTR NLL learns its scales and takes no
+    /// setting here.
+    #[serde(default = "unit_sigma")]
+    pub mixture_sigma_m: f64,
+}
+
+fn unit_sigma() -> f64 {
+    1.0
+}
+
+impl Default for LossConfig {
+    /// The reference's loss.
+    fn default() -> Self {
+        Self {
+            mixture_sigma_m: unit_sigma(),
+        }
+    }
+}
+
 /// When to stop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -213,6 +238,9 @@ pub struct TrainConfig {
     /// What is optimised (motion prediction or pre-training).
     #[serde(default)]
     pub objective: Objective,
+    /// The motion loss's settings (the reference's by default).
+    #[serde(default)]
+    pub loss: LossConfig,
     /// Initialise a new run from these pre-trained weights (a run folder: its best, else last
     /// checkpoint; a checkpoint folder; or a safetensors file): every tensor except the motion
     /// head (`motion_head.*`), as the reference's non-strict fine-tuning load.
@@ -278,5 +306,45 @@ mod tests {
             .unwrap_err();
         assert!(err.to_string().contains("no_such_field"), "{err}");
         assert!(TrainConfig::demo_small().with_overrides(&["lr"]).is_err());
+    }
+
+    #[test]
+    fn the_mixture_sigma_is_the_reference_s_unless_set_and_only_for_the_motion_cnn_nll() {
+        assert_eq!(TrainConfig::paper_a().loss, LossConfig::default());
+        assert_eq!(TrainConfig::paper_a().loss.mixture_sigma_m, 1.0);
+        assert_eq!(TrainConfig::tra_dec_b().loss.mixture_sigma_m, 1.0);
+        assert_eq!(TrainConfig::demo_small_b().loss.mixture_sigma_m, 1.0);
+        // A configuration written before the setting existed reads as the reference's loss.
+        let text = TrainConfig::paper_a().to_toml().unwrap();
+        let mut old = String::new();
+        let mut in_loss = false;
+        for line in text.lines() {
+            if line.starts_with('[') {
+                in_loss = line.starts_with("[loss");
+            }
+            if !in_loss {
+                old.push_str(line);
+                old.push('\n');
+            }
+        }
+        assert!(text.contains("mixture_sigma_m") && !old.contains("mixture_sigma_m"));
+        assert_eq!(
+            TrainConfig::from_toml(&old).unwrap().loss,
+            LossConfig::default()
+        );
+        let c = TrainConfig::paper_a()
+            .with_overrides(&["loss.mixture_sigma_m=2.5"])
+            .unwrap();
+        assert_eq!(c.loss.mixture_sigma_m, 2.5);
+        for bad in ["0.0", "-1.0", "nan"] {
+            let err = TrainConfig::paper_a()
+                .with_overrides(&[&format!("loss.mixture_sigma_m={bad}")])
+                .unwrap_err();
+            assert!(err.to_string().contains("loss.mixture_sigma_m"), "{err}");
+        }
+        let err = TrainConfig::tra_dec_b()
+            .with_overrides(&["loss.mixture_sigma_m=3.0"])
+            .unwrap_err();
+        assert!(err.to_string().contains("variant B"), "{err}");
     }
 }

@@ -119,6 +119,7 @@ impl TrainConfig {
                 log_every_steps: 10,
             },
             objective: Objective::Motion,
+            loss: LossConfig::default(),
             init_from: None,
         }
     }
@@ -262,6 +263,14 @@ impl TrainConfig {
                 log_every_steps: 10,
             },
             objective: Objective::Motion,
+            // Unit variance (the reference) leaves this small network's confidences unable to
+            // pick a good mode: each sample teaches only its closest mode. At σ = 3 m the modes
+            // near the truth share each sample; on three synthetic worlds the held-out K = 6
+            // minADE fell by 8 % on average and the most confident mode beat constant velocity
+            // on two of them (none at σ = 1; README, the demo).
+            loss: LossConfig {
+                mixture_sigma_m: 3.0,
+            },
             init_from: None,
         }
     }
@@ -272,6 +281,8 @@ impl TrainConfig {
     pub fn demo_small_b() -> Self {
         let mut c = Self::demo_small();
         c.preset = "demo-small-b".into();
+        // HPTR's NLL learns its scales.
+        c.loss = LossConfig::default();
         c.model = ModelConfig::B(ModelBConfig {
             hidden: 64,
             tf_heads: 4,
