@@ -22,7 +22,16 @@ fn small_model(horizon: usize, subsampling: usize) -> RedMotionA {
     c.horizon = horizon;
     c.subsampling = subsampling;
     c.projector = model::Projector::None;
+    // Initialisation draws from the process-wide RNG: not while another test holds a seeded
+    // section (`sixteen_proposals_are_reduced_to_six_by_nms` builds two networks from one seed).
+    let _rng = model::seeded_rng::exclusive();
     RedMotionA::new(&c, &model::cpu()).expect("model")
+}
+
+/// A variant-B network, built outside other tests' seeded sections (see [`small_model`]).
+fn model_b(c: &model::ModelBConfig) -> model::RedMotionB {
+    let _rng = model::seeded_rng::exclusive();
+    model::RedMotionB::new(c, &model::cpu()).expect("model B")
 }
 
 /// A header with every field the validator requires; the parameter count is `p`'s.
@@ -315,7 +324,7 @@ fn model_b_forecasts_every_target_and_its_submission_validates() {
     let cfg = MotionMetricsConfig::challenge();
     let mut c = model::ModelBConfig::small_b();
     c.horizon = 80;
-    let net = model::RedMotionB::new(&c, &model::cpu()).expect("model B");
+    let net = model_b(&c);
     let p = predict::ModelBPredictor::new(net, 2, true, model::cpu());
     let targets = benchmark_targets_of(&scenes).unwrap();
     let f = p.predict(&scenes, &targets).unwrap();
@@ -359,7 +368,7 @@ fn model_b_with_eight_proposals_forecasts_six_modes() {
     let mut c = model::ModelBConfig::small_b();
     c.horizon = 80;
     c.proposals = 8;
-    let net = model::RedMotionB::new(&c, &model::cpu()).expect("model B");
+    let net = model_b(&c);
     let p = predict::ModelBPredictor::new(net, 2, true, model::cpu());
     let targets = benchmark_targets_of(&scenes).unwrap();
     let f = p.predict(&scenes, &targets).unwrap();

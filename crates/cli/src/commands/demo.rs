@@ -27,8 +27,8 @@ pub struct Args {
     /// Output folder (data, training run, pictures, report.json).
     #[arg(long, default_value = "demo-out")]
     pub out: PathBuf,
-    /// Training steps (default: the preset's `limits.max_steps`, 3000 for variant A and 700
-    /// for B: 4 to 6 and 4 to 7 minutes on a 2-core VM); the cosine schedule's `t_max` follows
+    /// Training steps (default: the preset's `limits.max_steps`, 6000 for variant A and 700
+    /// for B: 7 to 11 and 4 to 7 minutes on a 2-core VM); the cosine schedule's `t_max` follows
     /// unless `--set schedule.t_max=...` is given.
     #[arg(long)]
     pub steps: Option<u64>,

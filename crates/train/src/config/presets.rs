@@ -229,7 +229,7 @@ impl TrainConfig {
             schedule: ScheduleConfig {
                 kind: ScheduleKind::Cosine,
                 interval: Interval::Step,
-                t_max: 3000,
+                t_max: 6000,
                 eta_min_factor: 1e-2,
                 step_size: 20,
                 gamma: 0.5,
@@ -249,8 +249,11 @@ impl TrainConfig {
             },
             limits: LimitsConfig {
                 epochs: None,
-                max_steps: Some(3000),
-                max_minutes: Some(8.0),
+                // The demo's step budget: about 7.5 minutes on a 2-core VM. 3000 steps missed the
+                // demo's K = 6 target on three worlds (ratio 0.80-0.93 at 400 held-out scenes);
+                // 6000 met both targets on the two measured (README).
+                max_steps: Some(6000),
+                max_minutes: Some(20.0),
             },
             validation: ValidationConfig {
                 every_steps: 250,
@@ -265,8 +268,8 @@ impl TrainConfig {
             objective: Objective::Motion,
             // Unit variance (the reference) leaves this small network's confidences unable to
             // pick a good mode: each sample teaches only its closest mode. At σ = 3 m the modes
-            // near the truth share each sample; on three synthetic worlds the held-out K = 6
-            // minADE fell by 8 % on average and the most confident mode beat constant velocity
+            // near the truth share each sample; at 3000 steps on three synthetic worlds the
+            // held-out K = 6 minADE fell by 8 % on average and the most confident mode beat constant velocity
             // on two of them (none at σ = 1; README, the demo).
             loss: LossConfig {
                 mixture_sigma_m: 3.0,
