@@ -222,6 +222,15 @@ pub struct StepLoss {
 }
 
 impl StepLoss {
+    /// The motion loss at `config`'s settings, whatever the run's objective (evaluation and
+    /// throughput measure motion prediction).
+    pub fn motion(config: &crate::config::TrainConfig) -> Self {
+        Self {
+            objective: Objective::Motion,
+            ..Self::of(config)
+        }
+    }
+
     /// The objective and loss settings of `config`.
     pub fn of(config: &crate::config::TrainConfig) -> Self {
         Self {

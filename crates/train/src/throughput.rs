@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use model::device::DeviceSpec;
 
-use crate::config::{Objective, TrainConfig};
+use crate::config::TrainConfig;
 use crate::data::synthetic_rows;
 use crate::data_parallel::{Replicas, sharded_train_step};
 use crate::error::{Result, TrainError};
@@ -210,10 +210,7 @@ pub fn measure(cfg: &ThroughputConfig) -> Result<ThroughputReport> {
             current,
             &mut optim,
             &batch,
-            StepLoss {
-                objective: Objective::Motion,
-                ..StepLoss::of(&config)
-            },
+            StepLoss::motion(&config),
             lr,
             clip,
             &replicas,

@@ -266,11 +266,13 @@ pub fn evaluate(
     dc.rbt_view = false;
     let b = matches!(net, TrainedNetwork::B(_));
     let mut loader = BatchLoader::new(source, &dc, config.seed, false, b)?;
-    let loss = StepLoss {
-        objective: Objective::Motion,
-        ..StepLoss::of(config)
-    };
-    validate(net, &mut loader, max_batches, loss, device)
+    validate(
+        net,
+        &mut loader,
+        max_batches,
+        StepLoss::motion(config),
+        device,
+    )
 }
 
 /// Seconds per track step (10 Hz).
