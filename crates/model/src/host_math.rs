@@ -57,6 +57,54 @@ pub(crate) use vectorised;
 
 /// e^x for x <= 0 (softmax after subtracting the row maximum), ~2 ulp: x = n·ln2 + r with
 /// |r| <= ln2/2, e^r by its degree-7 Taylor polynomial, 2^n through the exponent bits.
+/// e^x for x <= 0 rounded to f32 from a double-precision evaluation: correctly rounded on
+/// the softmax range (2^24 sampled points, see the test), so as accurate as libm's `expf`
+/// (< 0.502 ulp; the two differ by one ulp on ~0.05 % of inputs, where libm misrounds), but a
+/// vectorisable loop body instead of a call. x = n·ln2 + r with
+/// |r| <= ln2/2, e^r by its degree-11 Taylor polynomial (truncation < 7e-15 relative), 2^n
+/// through the exponent bits; the one rounding is the final cast, which also produces f32's
+/// subnormals and its 0 below -103.97 exactly as libm does. -inf gives 0, NaN stays NaN (a
+/// NaN logit poisons its softmax row, as in PyTorch). Not for x > 0 beyond ~700 (never
+/// passed: the softmax subtracts the row maximum).
+///
+/// Why not [`exp`]: the training kernels' softmax feeds gradients whose fixture tolerances
+/// (`b-grads` LayerNorm weights) are at the edge of f32 and need libm's accuracy.
+#[inline(always)]
+pub(crate) fn exp_f32_via_f64(x: f32) -> f32 {
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    const LN2_HI: f64 = 0.693_147_180_369_123_8; // ln 2 with 32 significant bits: n·LN2_HI exact
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // Adding and subtracting 1.5·2^52 rounds to the nearest integer (vectorises; no call).
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    // Below -200 the result is 0 in f32 anyway; the clamp keeps 2^n a normal double.
+    let xd = (x as f64).max(-200.0);
+    let t = xd * LOG2E + ROUND;
+    let n = t - ROUND;
+    let ni = (t.to_bits() as i64).wrapping_sub(ROUND.to_bits() as i64);
+    let r = (xd - n * LN2_HI) - n * LN2_LO;
+    const C: [f64; 12] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362_880.0,
+        1.0 / 3_628_800.0,
+        1.0 / 39_916_800.0,
+    ];
+    let mut p = C[11];
+    for &c in C[..11].iter().rev() {
+        p = c + r * p;
+    }
+    let scale = f64::from_bits(((ni + 1023) as u64) << 52);
+    let y = (p * scale) as f32;
+    if x.is_nan() { x } else { y }
+}
+
 /// Below -87 (where e^x leaves the normal range) the result is 0; NaN stays NaN, so that a
 /// NaN logit poisons its softmax row as in PyTorch. Not for x above ~88: the exponent bits
 /// overflow there and the result is wrong, not infinite. Both callers stay far below (the
@@ -213,6 +261,42 @@ mod tests {
         assert_eq!(exp(-100.0), 0.0);
         assert_eq!(exp(f32::NEG_INFINITY), 0.0);
         assert!(exp(f32::NAN).is_nan());
+    }
+
+    /// The training softmax's exp is e^x correctly rounded to f32 (checked against the f64
+    /// exp on 2^24 points of [-104, 0] and the edges), so it differs from libm's `expf`
+    /// (< 0.502 ulp) only where that one misrounds: by one ulp, on well under 0.1 % of points.
+    #[test]
+    fn exp_via_f64_is_correctly_rounded_on_the_softmax_range() {
+        let n = 1u32 << 24;
+        let (mut misrounded, mut from_libm) = (0usize, 0usize);
+        let mut first = None;
+        for i in 0..=n {
+            let x = -104.0f32 * (i as f32 / n as f32);
+            let got = exp_f32_via_f64(x);
+            if got.to_bits() != ((x as f64).exp() as f32).to_bits() {
+                misrounded += 1;
+                first.get_or_insert((x, got));
+            }
+            let libm = x.exp();
+            if got.to_bits() != libm.to_bits() {
+                from_libm += 1;
+                assert!(
+                    got.to_bits().abs_diff(libm.to_bits()) <= 1,
+                    "x = {x}: {got} vs {libm}"
+                );
+            }
+        }
+        assert_eq!(misrounded, 0, "first misrounded (x, got): {first:?}");
+        assert!(
+            from_libm < (n / 1000) as usize,
+            "{from_libm} differ from libm"
+        );
+        for x in [0.0f32, -0.0, -1e-30, -87.3, -103.9, -104.5, -200.0, -1e30] {
+            assert_eq!(exp_f32_via_f64(x).to_bits(), x.exp().to_bits(), "x = {x}");
+        }
+        assert_eq!(exp_f32_via_f64(f32::NEG_INFINITY), 0.0);
+        assert!(exp_f32_via_f64(f32::NAN).is_nan());
     }
 
     #[test]

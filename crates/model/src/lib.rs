@@ -15,6 +15,7 @@ pub mod error;
 pub mod heads;
 mod host_attention;
 mod host_layer_norm;
+mod host_linear;
 mod host_math;
 pub mod infer;
 pub mod inputs;

@@ -588,11 +588,13 @@ enum BiasMode {
 
 /// In place: row = softmax(row ⊕ bias). A row without a finite logit becomes 0; a NaN logit
 /// (skipped by the max reduction) turns into NaN in `exp` and so makes the whole row NaN.
-/// `EXACT`: libm's `expf` instead of the polynomial (the training kernels). The polynomial is
-/// as unbiased (mean −0.006 ulp, rms 0.32 against libm's 0.31), but the `b-grads` LayerNorm
-/// weight norms are at the edge of float32: over 12 one-ulp perturbations of the fixture
-/// weights their worst error reached 1.3e-4 with it (tolerance 1e-4), at most 7.2e-5 with
-/// `expf`.
+/// `EXACT`: e^x correctly rounded ([`crate::host_math::exp_f32_via_f64`], vectorised)
+/// instead of the f32 polynomial (the training kernels). The polynomial is as unbiased (mean
+/// −0.006 ulp, rms 0.32 against libm's 0.31), but the `b-grads` LayerNorm weight norms are at
+/// the edge of float32: over 12 one-ulp perturbations of the fixture weights their worst error
+/// reached 1.3e-4 with it (tolerance 1e-4), at most 7.2e-5 with libm's `expf` and 5.9e-5 with
+/// the correctly rounded exp (which replaced `expf` here: the scalar calls were ~9 % of a
+/// `tra-dec-b` training step).
 fn softmax_row<const EXACT: bool>(row: &mut [f32], bias: Option<&[f32]>, mode: BiasMode) {
     #[cfg(target_arch = "x86_64")]
     {
@@ -669,7 +671,7 @@ fn softmax_row_portable<const EXACT: bool>(row: &mut [f32], bias: Option<&[f32]>
     }
     for s in row.iter_mut() {
         *s = if EXACT {
-            (*s - max).exp()
+            crate::host_math::exp_f32_via_f64(*s - max)
         } else {
             crate::host_math::exp(*s - max)
         };

@@ -119,7 +119,7 @@ impl PackedAttn {
         let d = self.in_w.dims()[0];
         let w = self.in_w.val().slice([0..d, from..to]);
         let b = self.in_b.val().narrow(0, from, to - from);
-        tmod::linear(x, w, Some(b))
+        super::linear(x, w, Some(b))
     }
 
     /// Self-attention with one packed projection; `drop` on the attention weights.
@@ -130,7 +130,7 @@ impl PackedAttn {
         bias: Option<Tensor<4>>,
         drop: Dropout,
     ) -> Tensor<3> {
-        let qkv = tmod::linear(x, self.in_w.val(), Some(self.in_b.val()));
+        let qkv = super::linear(x, self.in_w.val(), Some(self.in_b.val()));
         let h = self.heads;
         let d = self.in_w.dims()[0];
         if host_training_applies(&qkv) {

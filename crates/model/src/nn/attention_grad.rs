@@ -956,8 +956,9 @@ mod tests {
             };
             let before = backwards();
             let grads = (out.clone() * g.clone()).sum().backward();
-            // Two ops: the attention and the pre-norm's LayerNorm.
-            assert_eq!(backwards() - before, 2 * usize::from(!generic));
+            // Four ops: the pre-norm's LayerNorm, the qkv projection, the attention and the
+            // output projection.
+            assert_eq!(backwards() - before, 4 * usize::from(!generic));
             vec![
                 values(out),
                 values(x.grad(&grads).unwrap()),

@@ -5,7 +5,6 @@ use super::{Dropout, Kernel, LayerNorm, Linear, geglu_gate, host_training_applie
 use crate::weights::{Named, ParamVisitor, join};
 use burn::module::Module;
 use burn::tensor::activation::{gelu, relu};
-use burn::tensor::module as tmod;
 use burn::tensor::{Device, Tensor, TensorData};
 
 /// GEGLU feed-forward: LN -> Linear(D -> 2F, no bias) -> x * GELU(gate) -> Linear(F -> D, no bias).
@@ -37,8 +36,8 @@ impl GegluFfn {
         let wx = w.clone().slice([0..d, 0..f]);
         let wg = w.slice([0..d, f..two_f]);
         by_row_chunks(x, |x| {
-            let a = tmod::linear(x.clone(), wx.clone(), None);
-            let g = tmod::linear(x, wg.clone(), None);
+            let a = super::linear(x.clone(), wx.clone(), None);
+            let g = super::linear(x, wg.clone(), None);
             let gated = if kernel_for(&a, drop, false) == Kernel::Host {
                 let (dims, device) = (a.dims(), a.device());
                 let mut av = crate::to_vec(a);

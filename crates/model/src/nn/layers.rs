@@ -23,7 +23,7 @@ impl Linear {
     }
     /// x: [..., in] -> [..., out]
     pub(crate) fn forward<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
-        tmod::linear(x, self.w.val(), self.b.as_ref().map(|b| b.val()))
+        super::linear(x, self.w.val(), self.b.as_ref().map(|b| b.val()))
     }
 }
 
