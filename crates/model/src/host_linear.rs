@@ -23,9 +23,9 @@ const ROWS: usize = 512;
 /// Rows per partial sum of the weight and bias gradients.
 const REDUCE_ROWS: usize = 4096;
 
-/// A row-major matrix view: `rows × cols`, element (i, j) at `i·rs + j·cs`.
+/// A matrix view: `rows × cols`, element (i, j) at `i·rs + j·cs` of `data`.
 #[derive(Clone, Copy)]
-struct View<'a> {
+pub(crate) struct View<'a> {
     data: &'a [f32],
     rows: usize,
     cols: usize,
@@ -34,7 +34,8 @@ struct View<'a> {
 }
 
 impl<'a> View<'a> {
-    fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
+    /// A contiguous row-major matrix.
+    pub(crate) fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
         assert_eq!(data.len(), rows * cols, "matrix of {rows}×{cols}");
         Self {
             data,
@@ -42,6 +43,23 @@ impl<'a> View<'a> {
             cols,
             rs: cols,
             cs: 1,
+        }
+    }
+
+    /// A strided matrix (a column slice or a transpose of a stored one); panics unless every
+    /// element lies inside `data`.
+    pub(crate) fn strided(data: &'a [f32], [rows, cols]: [usize; 2], [rs, cs]: [usize; 2]) -> Self {
+        assert!(
+            rows == 0 || cols == 0 || (rows - 1) * rs + (cols - 1) * cs < data.len(),
+            "matrix of {rows}×{cols} with strides ({rs}, {cs}) exceeds {} values",
+            data.len()
+        );
+        Self {
+            data,
+            rows,
+            cols,
+            rs,
+            cs,
         }
     }
 
@@ -104,14 +122,9 @@ fn gemm_into(dst: &mut [f32], a: View, b: View, accumulate: bool) {
 }
 
 /// y [R, out] = x [R, in] · w [in, out] (+ b [out]).
-pub(crate) fn forward(
-    x: &[f32],
-    w: &[f32],
-    b: Option<&[f32]>,
-    [rows, d_in, d_out]: [usize; 3],
-) -> Vec<f32> {
+pub(crate) fn forward(x: &[f32], w: View, b: Option<&[f32]>, rows: usize) -> Vec<f32> {
+    let (d_in, d_out) = (w.rows, w.cols);
     assert_eq!(x.len(), rows * d_in, "input of {rows}×{d_in}");
-    assert_eq!(w.len(), d_in * d_out, "weight of {d_in}×{d_out}");
     assert!(b.is_none_or(|b| b.len() == d_out), "bias of {d_out}");
     let mut y = vec![0f32; rows * d_out];
     if rows == 0 || d_out == 0 {
@@ -124,7 +137,6 @@ pub(crate) fn forward(
         }
         return y;
     }
-    let wv = View::new(w, d_in, d_out);
     y.par_chunks_mut(ROWS * d_out)
         .zip(x.par_chunks(ROWS * d_in))
         .for_each(|(y, x)| {
@@ -134,20 +146,20 @@ pub(crate) fn forward(
                     row.copy_from_slice(b);
                 }
             }
-            gemm_into(y, View::new(&x[..r * d_in], r, d_in), wv, b.is_some());
+            gemm_into(y, View::new(&x[..r * d_in], r, d_in), w, b.is_some());
         });
     y
 }
 
 /// dx [R, in] = dy [R, out] · wᵀ.
-pub(crate) fn input_grad(dy: &[f32], w: &[f32], [rows, d_in, d_out]: [usize; 3]) -> Vec<f32> {
+pub(crate) fn input_grad(dy: &[f32], w: View, rows: usize) -> Vec<f32> {
+    let (d_in, d_out) = (w.rows, w.cols);
     assert_eq!(dy.len(), rows * d_out, "gradient of {rows}×{d_out}");
-    assert_eq!(w.len(), d_in * d_out, "weight of {d_in}×{d_out}");
     let mut dx = vec![0f32; rows * d_in];
     if rows == 0 || d_in == 0 || d_out == 0 {
         return dx;
     }
-    let wt = View::new(w, d_in, d_out).t();
+    let wt = w.t();
     dx.par_chunks_mut(ROWS * d_in)
         .zip(dy.par_chunks(ROWS * d_out))
         .for_each(|(dx, dy)| {
@@ -257,9 +269,26 @@ mod tests {
             );
             let dy = data(rows * d_out, 0.4);
             let dims = [rows, d_in, d_out];
-            let y = forward(&x, &w, Some(&b), dims);
-            let y0 = forward(&x, &w, None, dims);
-            let dx = input_grad(&dy, &w, dims);
+            let wv = View::new(&w, d_in, d_out);
+            let y = forward(&x, wv, Some(&b), rows);
+            let y0 = forward(&x, wv, None, rows);
+            let dx = input_grad(&dy, wv, rows);
+            // The same weight stored transposed ([out, in]) and read through strides.
+            let wt: Vec<f32> = (0..d_out * d_in)
+                .map(|k| w[(k % d_in) * d_out + k / d_in])
+                .collect();
+            let wtv = View::strided(&wt, [d_in, d_out], [1, d_in]);
+            let same = |a: &[f32], b: &[f32], what: &str| {
+                assert_eq!(a.len(), b.len());
+                for (x, y) in a.iter().zip(b) {
+                    assert!(
+                        (x - y).abs() <= 1e-5 * (1.0 + y.abs()),
+                        "{what}: {x} vs {y}"
+                    );
+                }
+            };
+            same(&forward(&x, wtv, Some(&b), rows), &y, "strided weight: y");
+            same(&input_grad(&dy, wtv, rows), &dx, "strided weight: dx");
             let (dw, db) = param_grads(&x, &dy, dims, true, true);
             let (dw, db) = (dw.unwrap(), db.unwrap());
             let close = |got: f32, want: f64, what: &str| {

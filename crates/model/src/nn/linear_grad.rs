@@ -60,20 +60,32 @@ fn dims(x: &FloatTensor<Flex>, w: &FloatTensor<Flex>) -> [usize; 3] {
     [xs[0], ws[0], ws[1]]
 }
 
+/// `f` of the weight [in, out] as a host view, read in place where its strides are
+/// non-negative (column slices of a wider parameter: GEGLU's halves, the packed attention's
+/// projections), else from a contiguous copy.
+fn with_weight_view<R>(w: FloatTensor<Flex>, f: impl FnOnce(kernels::View) -> R) -> R {
+    let [d_in, d_out]: [usize; 2] = w.shape().to_vec().try_into().expect("a 2-D weight");
+    let layout = w.layout();
+    let strides = layout.strides();
+    if let (Ok(rs), Ok(cs)) = (usize::try_from(strides[0]), usize::try_from(strides[1])) {
+        let data = &w.storage::<f32>()[layout.start_offset()..];
+        return f(kernels::View::strided(data, [d_in, d_out], [rs, cs]));
+    }
+    let w = w.to_contiguous();
+    f(kernels::View::new(values(&w), d_in, d_out))
+}
+
 /// The forward on the host, with or without a bias.
 fn forward_on_host(
     x: FloatTensor<Flex>,
     w: FloatTensor<Flex>,
     b: Option<FloatTensor<Flex>>,
 ) -> FloatTensor<Flex> {
-    let (x, w, b) = (contiguous(x), contiguous(w), b.map(contiguous));
-    let [r, d_in, d_out] = dims(&x, &w);
-    let y = kernels::forward(
-        values(&x),
-        values(&w),
-        b.as_ref().map(values),
-        [r, d_in, d_out],
-    );
+    let (x, b) = (contiguous(x), b.map(contiguous));
+    let [r, _, d_out] = dims(&x, &w);
+    let y = with_weight_view(w, |w| {
+        kernels::forward(values(&x), w, b.as_ref().map(values), r)
+    });
     tensor(y, vec![r, d_out])
 }
 
@@ -101,14 +113,12 @@ impl LinearBackend for Flex {
         Option<FloatTensor<Self>>,
         Option<FloatTensor<Self>>,
     ) {
-        let (x, w, grad) = (contiguous(x), contiguous(w), contiguous(grad));
+        let (x, grad) = (contiguous(x), contiguous(grad));
         let [r, d_in, d_out] = dims(&x, &w);
         let dy = values(&grad);
         let dx = want.x.then(|| {
-            tensor(
-                kernels::input_grad(dy, values(&w), [r, d_in, d_out]),
-                vec![r, d_in],
-            )
+            let dx = with_weight_view(w, |w| kernels::input_grad(dy, w, r));
+            tensor(dx, vec![r, d_in])
         });
         let (dw, db) = kernels::param_grads(values(&x), dy, [r, d_in, d_out], want.w, want.b);
         (
@@ -205,15 +215,17 @@ impl<B: Backend + LinearBackend, C: CheckpointStrategy> LinearBackend for Autodi
     }
 }
 
-/// `x·w + b` (PyTorch's `F.linear` with the weight kept as `[in, out]`): the op above for
-/// training on the CPU ([`super::host_training_applies`]), burn's `linear` elsewhere.
+/// `x·w + b` (PyTorch's `F.linear` with the weight kept as `[in, out]`): the host kernels for
+/// f32 on the CPU, under autodiff as the op above ([`super::host_training_applies`]) and
+/// outside it directly ([`crate::host_attention::applies`]); burn's `linear` elsewhere (other
+/// devices and dtypes, and the generic autodiff reference).
 /// x: [..., in], w: [in, out], b: [out] -> [..., out]
 pub(crate) fn linear<const N: usize>(
     x: Tensor<N>,
     w: Tensor<2>,
     b: Option<Tensor<1>>,
 ) -> Tensor<N> {
-    if !super::host_training_applies(&x) {
+    if !(super::host_training_applies(&x) || crate::host_attention::applies(&x)) {
         return tmod::linear(x, w, b);
     }
     let mut dims = x.dims();
