@@ -21,7 +21,7 @@ use rayon::prelude::*;
 /// Rows per task of the forward and of the input gradient.
 const ROWS: usize = 512;
 /// Rows per partial sum of the weight and bias gradients.
-const REDUCE_ROWS: usize = 4096;
+const REDUCE_ROWS: usize = 1024;
 
 /// A matrix view: `rows × cols`, element (i, j) at `i·rs + j·cs` of `data`.
 #[derive(Clone, Copy)]
