@@ -209,36 +209,41 @@ pub(crate) fn param_grads(
             (dw, db)
         })
         .collect();
-    let sum = |parts: Vec<&[f32]>, n: usize| -> Vec<f32> {
-        if parts.len() == 1 {
-            return parts[0].to_vec();
-        }
-        let mut acc = vec![0f64; n];
-        for p in parts {
-            for (a, &v) in acc.iter_mut().zip(p) {
-                *a += v as f64;
-            }
-        }
-        acc.into_iter().map(|v| v as f32).collect()
-    };
+    let (dw_parts, db_parts): (Vec<_>, Vec<_>) = blocks.into_iter().unzip();
     let dw = want_w.then(|| {
-        let parts: Vec<&[f32]> = blocks.iter().filter_map(|b| b.0.as_deref()).collect();
-        if parts.is_empty() {
-            vec![0f32; d_in * d_out]
-        } else {
-            sum(parts, d_in * d_out)
+        let mut parts: Vec<Vec<f32>> = dw_parts.into_iter().flatten().collect();
+        match parts.len() {
+            0 => vec![0f32; d_in * d_out],
+            // One block: its product is the gradient (no second rounding).
+            1 => parts.pop().expect("one part"),
+            _ => to_f32(sum_in_order(
+                parts.iter().map(|p| p.iter().map(|&v| v as f64)),
+                d_in * d_out,
+            )),
         }
     });
     let db = want_b.then(|| {
-        let mut acc = vec![0f64; d_out];
-        for part in blocks.iter().filter_map(|b| b.1.as_deref()) {
-            for (a, &v) in acc.iter_mut().zip(part) {
-                *a += v;
-            }
-        }
-        acc.into_iter().map(|v| v as f32).collect()
+        to_f32(sum_in_order(
+            db_parts.into_iter().flatten().map(Vec::into_iter),
+            d_out,
+        ))
     });
     (dw, db)
+}
+
+/// Σ of the parts, element by element, in the parts' order, in f64. Each part yields n values.
+fn sum_in_order<P: Iterator<Item = f64>>(parts: impl Iterator<Item = P>, n: usize) -> Vec<f64> {
+    let mut acc = vec![0f64; n];
+    for part in parts {
+        for (a, v) in acc.iter_mut().zip(part) {
+            *a += v;
+        }
+    }
+    acc
+}
+
+fn to_f32(v: Vec<f64>) -> Vec<f32> {
+    v.into_iter().map(|x| x as f32).collect()
 }
 
 #[cfg(test)]
