@@ -235,8 +235,11 @@ impl BaselineModel {
     pub fn forward(&self, batch: &ATensors) -> BaselineOutput {
         let b = batch.batch;
         let drop = Dropout::default();
-        if b <= 1 || !crate::parallel::splittable(&batch.env_pos) {
+        if !crate::parallel::splittable(&batch.env_pos) {
             return self.forward_rows(batch, drop);
+        }
+        if b <= 1 {
+            return crate::parallel::on_pool(|| self.forward_rows(batch, drop));
         }
         let parts =
             crate::parallel::map_row_chunks(b, |s, e| self.forward_rows(&batch.rows(s, e), drop));

@@ -16,6 +16,8 @@
 //! pointer arguments are checked against the slices first.
 #![allow(unsafe_code)]
 
+use std::mem::MaybeUninit;
+
 use rayon::prelude::*;
 
 /// Rows per task of the forward and of the input gradient.
@@ -77,15 +79,29 @@ impl<'a> View<'a> {
 
 /// dst[m, n] = a·b, or dst + a·b when `accumulate` (dst row-major, contiguous).
 fn gemm_into(dst: &mut [f32], a: View, b: View, accumulate: bool) {
+    let (m, n) = (a.rows, b.cols);
+    assert_eq!(dst.len(), m * n, "destination of {m}×{n}");
+    // SAFETY: dst is exclusively borrowed and holds exactly m·n values in rows of n.
+    unsafe { gemm_into_raw(dst.as_mut_ptr(), n, a, b, accumulate) }
+}
+
+/// As [`gemm_into`] on a destination given by its first element and row stride `rs`.
+///
+/// # Safety
+/// `dst` must be valid for writes of the `a.rows × b.cols` elements at `dst + i·rs + j`, and no
+/// other thread may access them during the call.
+unsafe fn gemm_into_raw(dst: *mut f32, rs: usize, a: View, b: View, accumulate: bool) {
     let (m, k, n) = (a.rows, a.cols, b.cols);
     assert_eq!(b.rows, k, "inner dimensions disagree");
-    assert_eq!(dst.len(), m * n, "destination of {m}×{n}");
     if m == 0 || n == 0 {
         return;
     }
     if k == 0 {
         if !accumulate {
-            dst.fill(0.0);
+            for i in 0..m {
+                // SAFETY: row i of the destination (the caller's contract).
+                unsafe { std::slice::from_raw_parts_mut(dst.add(i * rs), n) }.fill(0.0);
+            }
         }
         return;
     }
@@ -93,17 +109,17 @@ fn gemm_into(dst: &mut [f32], a: View, b: View, accumulate: bool) {
     for v in [a, b] {
         assert!((v.rows - 1) * v.rs + (v.cols - 1) * v.cs < v.data.len());
     }
-    // SAFETY: dst holds m·n values (checked above); a and b address only elements inside their
-    // slices (checked just above: the strides are non-negative, so the last element is the
-    // farthest); the strides passed are exactly those of the views.
+    // SAFETY: the destination is the caller's contract; a and b address only elements inside
+    // their slices (checked just above: the strides are non-negative, so the last element is
+    // the farthest); the strides passed are exactly those of the views.
     unsafe {
         gemm::gemm(
             m,
             n,
             k,
-            dst.as_mut_ptr(),
+            dst,
             1,
-            n as isize,
+            rs as isize,
             accumulate,
             a.data.as_ptr(),
             a.cs as isize,
@@ -121,34 +137,122 @@ fn gemm_into(dst: &mut [f32], a: View, b: View, accumulate: bool) {
     }
 }
 
+/// Work of one forward tile below which splitting the output further does not pay for the
+/// hand-over to another thread (~10 µs of gemm).
+const MIN_TILE_FLOP: usize = 1 << 20;
+/// Most column blocks of a forward output.
+const MAX_COL_BLOCKS: usize = 8;
+/// Longest inner dimension that gemm sums in one block (its blocking of longer ones can depend
+/// on the tile's shape, so only products up to this length have their columns split).
+const ONE_K_BLOCK: usize = 512;
+/// Column blocks are multiples of this (the gemm kernel's vector width along the output
+/// features: 4 AVX-512 registers of 16).
+const COL_QUANTUM: usize = 64;
+
+/// How [`forward`] splits a `[rows, d_out]` output into tiles: (rows per block, columns per
+/// block). Rows go in an even number of near-equal blocks of at most [`ROWS`] (equal halves for
+/// two threads, no ragged last block). When all rows fit one block and `split_columns` (one
+/// forward alone on the pool, [`crate::parallel::alone_on_pool`]), the columns are split
+/// instead, into blocks of at least [`MIN_TILE_FLOP`] work; with other forwards beside it every
+/// thread is busy anyway and a split only repeats the packing of the input.
+///
+/// The tiling does not change any value (`forward_tiling_does_not_change_values`): each output
+/// element is the same sum in the same order in any of these tiles. Row blocks stay large, and
+/// columns are only split for inner dimensions of at most [`ONE_K_BLOCK`], which gemm sums in
+/// one pass (its blocking of longer ones, and small tiles of them, can differ in the last bit).
+fn forward_tiles(rows: usize, d_in: usize, d_out: usize, split_columns: bool) -> (usize, usize) {
+    let mut row_blocks = rows.div_ceil(ROWS);
+    if row_blocks > 1 {
+        row_blocks += row_blocks % 2;
+        return (rows.div_ceil(row_blocks), d_out);
+    }
+    if !split_columns || d_in > ONE_K_BLOCK {
+        return (rows.max(1), d_out);
+    }
+    let by_work = (2 * rows * d_in * d_out / MIN_TILE_FLOP).max(1);
+    let col_blocks = by_work.min(d_out / COL_QUANTUM).clamp(1, MAX_COL_BLOCKS);
+    let cols = d_out
+        .div_ceil(col_blocks)
+        .next_multiple_of(COL_QUANTUM)
+        .min(d_out);
+    (rows.max(1), cols)
+}
+
+/// The output of a forward, shared by its tiles (each writes a disjoint block).
+#[derive(Clone, Copy)]
+struct TileDst(*mut f32);
+// SAFETY: tiles write disjoint elements (see `forward`), and the buffer outlives them.
+unsafe impl Send for TileDst {}
+unsafe impl Sync for TileDst {}
+
 /// y [R, out] = x [R, in] · w [in, out] (+ b [out]).
+///
+/// Tiles of [`forward_tiles`] run in parallel, each one gemm call writing straight into its
+/// block of y with the bias as the initial value.
 pub(crate) fn forward(x: &[f32], w: View, b: Option<&[f32]>, rows: usize) -> Vec<f32> {
     let (d_in, d_out) = (w.rows, w.cols);
     assert_eq!(x.len(), rows * d_in, "input of {rows}×{d_in}");
     assert!(b.is_none_or(|b| b.len() == d_out), "bias of {d_out}");
-    let mut y = vec![0f32; rows * d_out];
-    if rows == 0 || d_out == 0 {
-        return y;
-    }
-    if d_in == 0 {
-        if let Some(b) = b {
+    if rows == 0 || d_out == 0 || d_in == 0 {
+        let mut y = vec![0f32; rows * d_out];
+        if let Some(b) = b.filter(|_| d_out > 0) {
             y.chunks_exact_mut(d_out)
                 .for_each(|row| row.copy_from_slice(b));
         }
         return y;
     }
-    y.par_chunks_mut(ROWS * d_out)
-        .zip(x.par_chunks(ROWS * d_in))
-        .for_each(|(y, x)| {
-            let r = y.len() / d_out;
-            if let Some(b) = b {
-                for row in y.chunks_exact_mut(d_out) {
-                    row.copy_from_slice(b);
-                }
-            }
-            gemm_into(y, View::new(&x[..r * d_in], r, d_in), w, b.is_some());
-        });
+    let tiles = forward_tiles(rows, d_in, d_out, crate::parallel::alone_on_pool());
+    // Not zero-filled first: every element is written by its tile.
+    let mut y = Vec::with_capacity(rows * d_out);
+    forward_into_tiles(
+        &mut y.spare_capacity_mut()[..rows * d_out],
+        x,
+        w,
+        b,
+        rows,
+        tiles,
+    );
+    // SAFETY: `forward_into_tiles` initialised all rows·d_out elements.
+    unsafe { y.set_len(rows * d_out) };
     y
+}
+
+/// The products of [`forward`] for its tiling `(rb, cb)`, into y (rows ≥ 1, d_in ≥ 1), which
+/// it initialises completely: each tile writes its bias rows (or nothing) and then its gemm
+/// accumulates onto them (or overwrites).
+fn forward_into_tiles(
+    y: &mut [MaybeUninit<f32>],
+    x: &[f32],
+    w: View,
+    b: Option<&[f32]>,
+    rows: usize,
+    (rb, cb): (usize, usize),
+) {
+    let (d_in, d_out) = (w.rows, w.cols);
+    assert_eq!(y.len(), rows * d_out, "output of {rows}×{d_out}");
+    let (n_rb, n_cb) = (rows.div_ceil(rb), d_out.div_ceil(cb));
+    let dst = TileDst(y.as_mut_ptr().cast::<f32>());
+    (0..n_rb * n_cb).into_par_iter().for_each(|tile| {
+        let (r0, c0) = ((tile / n_cb) * rb, (tile % n_cb) * cb);
+        let (r, c) = (rb.min(rows - r0), cb.min(d_out - c0));
+        let ptr = dst;
+        // SAFETY: tile (r0.., c0..) covers rows r0..r0+r and columns c0..c0+c of y, inside its
+        // rows·d_out values; distinct tiles cover disjoint blocks, and y outlives the loop.
+        let at = unsafe { ptr.0.add(r0 * d_out + c0) };
+        if let Some(b) = b {
+            for i in 0..r {
+                // SAFETY: row i of this tile (see above); the bias holds d_out values.
+                unsafe {
+                    std::ptr::copy_nonoverlapping(b[c0..c0 + c].as_ptr(), at.add(i * d_out), c)
+                };
+            }
+        }
+        let xb = View::new(&x[r0 * d_in..(r0 + r) * d_in], r, d_in);
+        let wb = View::strided(&w.data[c0 * w.cs..], [d_in, c], [w.rs, w.cs]);
+        // SAFETY: as above; this tile's block is written by this call only, and it is read
+        // (accumulated onto) only where the bias rows were just written.
+        unsafe { gemm_into_raw(at, d_out, xb, wb, b.is_some()) };
+    });
 }
 
 /// dx [R, in] = dy [R, out] · wᵀ.
@@ -254,6 +358,65 @@ mod tests {
         (0..n)
             .map(|i| (i as f32 * 0.613 + seed).sin() * 1.7)
             .collect()
+    }
+
+    /// Every tiling of the forward gives the same bits as one gemm over the whole output (what
+    /// lets the tiling depend on whether other forwards run beside it).
+    #[test]
+    fn forward_tiling_does_not_change_values() {
+        for (rows, d_in, d_out) in [
+            (100, 128, 128),
+            (192, 128, 512),
+            (100, 128, 200),
+            (7, 700, 129),
+            (6, 512, 128),
+            (1, 128, 256),
+            (2 * ROWS + 9, 682, 128),
+            (300, 512, 128),
+        ] {
+            let (x, w, b) = (
+                data(rows * d_in, 0.5),
+                data(d_in * d_out, 0.6),
+                data(d_out, 0.7),
+            );
+            let wv = View::new(&w, d_in, d_out);
+            let tiled = |tiles| {
+                let mut y = vec![f32::NAN; rows * d_out];
+                // SAFETY: f32 and MaybeUninit<f32> have the same layout; the slice is
+                // initialised already (NaN where the kernel would leave a hole).
+                let uninit = unsafe {
+                    std::slice::from_raw_parts_mut(
+                        y.as_mut_ptr().cast::<MaybeUninit<f32>>(),
+                        y.len(),
+                    )
+                };
+                forward_into_tiles(uninit, &x, wv, Some(&b), rows, tiles);
+                y
+            };
+            let whole = tiled((rows, d_out));
+            assert!(whole.iter().all(|v| v.is_finite()), "every element written");
+            let mut tilings = vec![
+                forward_tiles(rows, d_in, d_out, true),
+                forward_tiles(rows, d_in, d_out, false),
+            ];
+            if d_in <= ONE_K_BLOCK {
+                tilings.extend([(rows, 64.min(d_out)), (rows.div_ceil(3), 64.min(d_out))]);
+            }
+            tilings.dedup();
+            for tiles in tilings {
+                let y = tiled(tiles);
+                let same = y
+                    .iter()
+                    .zip(&whole)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{rows}×{d_in}→{d_out} tiled {tiles:?}");
+            }
+        }
+        // Latency mode splits the columns of a one-block product, and only then.
+        assert_eq!(forward_tiles(100, 128, 128, true), (100, 64));
+        assert_eq!(forward_tiles(100, 128, 128, false), (100, 128));
+        assert_eq!(forward_tiles(2608, 128, 384, true), (435, 384));
+        assert_eq!(forward_tiles(7, 700, 129, true), (7, 129));
     }
 
     /// The kernels against plain f64 loops, with row counts across the block sizes.

@@ -339,8 +339,11 @@ impl RedMotionA {
     pub fn forward(&self, batch: &ATensors) -> AOutput {
         let b = batch.batch;
         let drop = Dropout::default();
-        if !crate::parallel::splittable(&batch.env_pos) || b <= 1 {
+        if !crate::parallel::splittable(&batch.env_pos) {
             return self.forward_rows(batch, drop);
+        }
+        if b <= 1 {
+            return crate::parallel::on_pool(|| self.forward_rows(batch, drop));
         }
         let parts =
             crate::parallel::map_row_chunks(b, |s, e| self.forward_rows(&batch.rows(s, e), drop));

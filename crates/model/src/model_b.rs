@@ -283,8 +283,11 @@ impl RedMotionB {
     pub fn forward(&self, x: &BTensors) -> BOutput {
         let nb = x.scenes * x.n_target;
         let drop = BDropout::default();
-        if !crate::parallel::splittable(&x.target_attr) || nb <= 1 {
+        if !crate::parallel::splittable(&x.target_attr) {
             return self.forward_rows(x, drop);
+        }
+        if nb <= 1 {
+            return crate::parallel::on_pool(|| self.forward_rows(x, drop));
         }
         let parts =
             crate::parallel::map_row_chunks(nb, |s, e| self.forward_rows(&x.rows(s, e), drop));

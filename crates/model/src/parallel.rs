@@ -7,6 +7,8 @@
 
 use burn::tensor::{DType, Tensor};
 use rayon::prelude::*;
+use std::cell::Cell;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Largest chunk (rows) one task processes.
 const MAX_CHUNK_ROWS: usize = 4;
@@ -22,6 +24,73 @@ pub(crate) fn map_row_chunks<T: Send>(rows: usize, f: impl Fn(usize, usize) -> T
         .into_par_iter()
         .map(|s| f(s, (s + chunk).min(rows)))
         .collect()
+}
+
+/// Run `f` on a rayon worker thread with every other worker of the pool kept awake until it
+/// returns, and return its result.
+///
+/// A forward that runs as one pass (one row) still splits the rows of its big ops over the pool
+/// (the host kernels), hundreds of short parallel sections per forward. Left alone, the other
+/// workers fall asleep in the serial stretches between those sections and every section pays
+/// for waking one (a futex call that costs ~12 % of a one-target B forward on a 2-core VM); and
+/// a caller outside the pool would also inject each section and sleep until it is done. Here
+/// `f` runs on a worker and each other worker runs a job that keeps taking work from the pool
+/// ([`rayon::yield_now`]) and spins between jobs, so no section wakes anybody. Those workers
+/// burn their cores while `f` runs serial code, as OpenMP's spin-wait does.
+///
+/// The helper jobs are queued before `f` starts, so any job `f` queues is younger than they are;
+/// rayon steals the oldest job first, so a job of `f` is only ever stolen after every helper was
+/// taken by another thread, and `f`'s thread never runs a helper (which would wait for `f`).
+///
+/// While `f` runs, [`alone_on_pool`] is true on its thread.
+pub(crate) fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    let done = AtomicBool::new(false);
+    let helpers = rayon::current_num_threads().saturating_sub(1);
+    with_helpers(helpers, &done, || {
+        let before = ALONE.replace(true);
+        let r = f();
+        ALONE.set(before);
+        r
+    })
+}
+
+thread_local! {
+    /// Set on the thread of an [`on_pool`] forward while it runs.
+    static ALONE: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Run `f` (one of several parallel parts of a forward) with [`alone_on_pool`] false: its
+/// siblings keep the other threads busy.
+pub(crate) fn beside_others<R>(f: impl FnOnce() -> R) -> R {
+    let before = ALONE.replace(false);
+    let r = f();
+    ALONE.set(before);
+    r
+}
+
+/// Whether the calling thread runs a forward alone on the pool ([`on_pool`]): its kernels may
+/// then split small products finer, as no other forward keeps the other threads busy.
+pub(crate) fn alone_on_pool() -> bool {
+    ALONE.get()
+}
+
+/// `f` beside `n` helper jobs that run until `done` (see [`on_pool`]).
+fn with_helpers<R: Send>(n: usize, done: &AtomicBool, f: impl FnOnce() -> R + Send) -> R {
+    if n == 0 {
+        let r = f();
+        done.store(true, Ordering::Release);
+        return r;
+    }
+    rayon::join(|| with_helpers(n - 1, done, f), || keep_working(done)).0
+}
+
+/// Run the pool's jobs as they come, spinning between them, until `done`.
+fn keep_working(done: &AtomicBool) {
+    while !done.load(Ordering::Acquire) {
+        if rayon::yield_now() != Some(rayon::Yield::Executed) {
+            std::hint::spin_loop();
+        }
+    }
 }
 
 /// Whether a forward whose inputs look like `x` may be split into parallel row chunks: not under

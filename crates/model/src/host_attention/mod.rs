@@ -117,7 +117,7 @@ pub(crate) fn attention(
                     Mat::dense(ks, lk, dh),
                     Mat::dense(vs, lk, dv),
                 );
-                head(qm, km, vm, o, scores, scale, bias_row, BiasMode::Add);
+                head(qm, km, vm, (o, dv), scores, scale, bias_row, BiasMode::Add);
             },
         );
     }
@@ -171,7 +171,7 @@ pub(crate) fn block_local_attention(
                 qm,
                 km,
                 vm,
-                o,
+                (o, d),
                 scores,
                 scale,
                 |_| Some(row),
@@ -242,7 +242,7 @@ pub(crate) fn packed_attention(
                 let km = Mat::strided(kv_data, base + k_col, ckv, lk, dh);
                 let vm = Mat::strided(kv_data, base + v_col, ckv, lk, dh);
                 let bias_row = |i| bias.as_ref().map(|bs| bs.row(bi, hi, i));
-                head(qm, km, vm, o, scores, scale, bias_row, BiasMode::Add);
+                head(qm, km, vm, (o, dh), scores, scale, bias_row, BiasMode::Add);
             },
         );
     }
@@ -287,42 +287,79 @@ pub(crate) fn local_mha_attention(
         "head width {dh} > {MAX_LOCAL_HEAD_WIDTH}"
     );
     let scale = 1.0 / (dh as f32).sqrt();
-    // one task per (batch, head, window) -> [B, H, N, dh], merged afterwards
-    let mut per_head = vec![0f32; b * heads * n * dh];
-    per_head.par_chunks_mut(s * dh).enumerate().for_each_init(
+    // One task per (batch, window), all heads, writing its rows of the output [B, N, d]: the
+    // window's rows are gathered once for all heads (whole rows), each head reads its column
+    // block of them and writes its column block of the output.
+    let dims = LocalMhaDims { w, s, heads, d };
+    let mut out = vec![0f32; b * n * d];
+    out.par_chunks_mut(s * d).enumerate().for_each_init(
         || {
             (
-                vec![0f32; s * dh],
-                vec![0f32; 3 * s * dh],
-                vec![0f32; 3 * s * dh],
+                vec![0f32; s * d],
+                vec![0f32; 3 * s * d],
+                vec![0f32; 3 * s * d],
                 vec![0f32; s * 3 * s],
             )
         },
         |(qs, ks, vs, scores), (task, o)| {
-            let at = LocalMhaTask::of_index(task, w, heads);
-            let (bi, wi) = (at.b, at.w);
-            local_mha_rows(
-                &x,
-                at,
-                LocalMhaDims { w, s, heads, d },
-                scale,
-                pad,
-                [qs, ks, vs],
-            );
-            rope.rotate(qs, 2 * s);
-            rope.rotate(ks, 0);
-            let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
-            let (qm, km, vm) = (
-                Mat::dense(qs, s, dh),
-                Mat::dense(ks, 3 * s, dh),
-                Mat::dense(vs, 3 * s, dh),
-            );
+            let (bi, wi) = (task / w, task % w);
+            local_mha_window_rows(&x, [bi, wi], dims, scale, pad, [qs, ks, vs]);
+            rope.rotate_heads(qs, 2 * s, heads);
+            rope.rotate_heads(ks, 0, heads);
+            let rows = &mask[task * s * 3 * s..(task + 1) * s * 3 * s];
             let bias_row = |i: usize| Some(&rows[i * 3 * s..(i + 1) * 3 * s]);
-            head(qm, km, vm, o, scores, 1.0, bias_row, BiasMode::Replace);
+            for h in 0..heads {
+                let (qm, km, vm) = (
+                    Mat::strided(qs, h * dh, d, s, dh),
+                    Mat::strided(ks, h * dh, d, 3 * s, dh),
+                    Mat::strided(vs, h * dh, d, 3 * s, dh),
+                );
+                let o = &mut o[h * dh..];
+                head(qm, km, vm, (o, d), scores, 1.0, bias_row, BiasMode::Replace);
+            }
         },
     );
-    let out = merge_heads(&per_head, b, heads, n, dh);
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
+}
+
+/// The rows the `LocalMHA` task of window `wi` of batch `bi` reads from the packed qkv
+/// `[B, W·s, 3d]`, all heads: its `s` queries times `scale` into `qs` `[s, d]`, and the keys
+/// and values of its `3s` look-around tokens (`pad` outside the sequence) into `ks`, `vs`
+/// `[3s, d]`; not yet rotated. Head h is column block h of each.
+fn local_mha_window_rows(
+    x: &[f32],
+    [bi, wi]: [usize; 2],
+    dims: LocalMhaDims,
+    scale: f32,
+    pad: f32,
+    [qs, ks, vs]: [&mut [f32]; 3],
+) {
+    let LocalMhaDims { w, s, d, .. } = dims;
+    let (n, c3) = (w * s, 3 * d);
+    let token = |t: usize| (bi * n + t) * c3;
+    for (i, q) in qs.chunks_exact_mut(d).enumerate() {
+        let src = &x[token(wi * s + i)..][..d];
+        for (q, &v) in q.iter_mut().zip(src) {
+            *q = v * scale;
+        }
+    }
+    for part in 0..3 {
+        let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
+        for i in 0..s {
+            let dst = (part * s + i) * d..(part * s + i + 1) * d;
+            match src_win {
+                Some(sw) => {
+                    let t = token(sw * s + i);
+                    ks[dst.clone()].copy_from_slice(&x[t + d..t + 2 * d]);
+                    vs[dst].copy_from_slice(&x[t + 2 * d..t + 3 * d]);
+                }
+                None => {
+                    ks[dst.clone()].fill(pad);
+                    vs[dst].fill(pad);
+                }
+            }
+        }
+    }
 }
 
 /// One task of `LocalMHA`: batch, head, window.
@@ -429,10 +466,27 @@ impl RopeTables {
         self.apply(rows, first_pos, true);
     }
 
+    /// [`Self::rotate`] of rows that hold `heads` heads side by side: row r (all its heads) at
+    /// position `first_pos + r`. rows: [R, heads·dh]
+    fn rotate_heads(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
+        self.apply_grouped(rows, first_pos, false, heads);
+    }
+
     fn apply(&self, rows: &mut [f32], first_pos: usize, transposed: bool) {
+        self.apply_grouped(rows, first_pos, transposed, 1);
+    }
+
+    /// Rotates consecutive `dh`-wide pieces of `rows`, `per_position` pieces at each position.
+    fn apply_grouped(
+        &self,
+        rows: &mut [f32],
+        first_pos: usize,
+        transposed: bool,
+        per_position: usize,
+    ) {
         let (dh, half) = (self.dh, self.dh / 2);
         for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
-            let t = first_pos + r;
+            let t = first_pos + r / per_position;
             let (cs, sn) = (
                 &self.cos[t * dh..(t + 1) * dh],
                 &self.sin[t * dh..(t + 1) * dh],
@@ -505,7 +559,7 @@ fn head<'a>(
     q: Mat,
     k: Mat,
     v: Mat,
-    o: &mut [f32],
+    (o, o_rs): (&mut [f32], usize),
     scores: &mut [f32],
     scale: f32,
     bias_row: impl Fn(usize) -> Option<&'a [f32]>,
@@ -513,13 +567,13 @@ fn head<'a>(
 ) {
     let (lq, dh, lk, dv) = (q.rows, q.cols, k.rows, v.cols);
     assert!(k.cols == dh && v.rows == lk, "q/k/v shapes disagree");
-    assert!(
-        scores.len() >= lq * lk && o.len() >= lq * dv,
-        "scratch too small"
-    );
     if lq == 0 || dv == 0 {
         return;
     }
+    assert!(
+        scores.len() >= lq * lk && o_rs >= dv && o.len() >= (lq - 1) * o_rs + dv,
+        "scratch too small"
+    );
     // SAFETY: `Mat::strided` checked that q, k, v lie inside their slices; scores and o were
     // checked just above; the strides below are exactly those matrices' layouts.
     unsafe {
@@ -558,7 +612,7 @@ fn head<'a>(
             lk,
             o.as_mut_ptr(),
             1,
-            dv as isize,
+            o_rs as isize,
             false,
             scores.as_ptr(),
             1,
@@ -814,6 +868,36 @@ mod tests {
             Default::default(),
         );
         assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
+    }
+
+    /// The inference `LocalMHA` kernel (all heads of a window per task) against the training
+    /// kernel's forward (one head of a window per task; checked against the decomposed form in
+    /// `nn::attention_grad`), with padded tokens, a fully padded window (its queries average
+    /// all look-around values, pads included) and the pad slots at both ends.
+    #[test]
+    fn local_mha_inference_matches_the_training_forward() {
+        let device = crate::cpu();
+        for (b, w, s, heads, dh) in [(2, 5, 4, 3, 4), (1, 3, 16, 8, 16), (1, 1, 2, 1, 2)] {
+            let (n, d) = (w * s, heads * dh);
+            // the second row: its last window and one more token are padding
+            let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < n - s - 1).collect();
+            let mask = crate::masks::exact_local_mask(&valid, b, n, s, &device);
+            let mask_vals = crate::to_vec(mask.bias.clone());
+            let qkv = wave(b * n * 3 * d, 0.3);
+            let inv_freq: Vec<f32> = (0..dh / 2)
+                .map(|i| 10000f32.powf(-(2.0 * i as f32) / dh as f32))
+                .collect();
+            let qkv_t =
+                Tensor::<3>::from_data(TensorData::new(qkv.clone(), [b, n, 3 * d]), &device);
+            let got = local_mha_attention(qkv_t, mask.bias, heads, s, &inv_freq, -1.0);
+            let (want, _) =
+                train::local_mha_forward(&qkv, &mask_vals, [b, w, s, d], heads, &inv_freq, -1.0);
+            let worst = max_diff(crate::to_vec(got), want);
+            assert!(
+                worst < 1e-5,
+                "[{b}, {n}, {d}] {heads} heads, window {s}: {worst}"
+            );
+        }
     }
 
     #[test]

@@ -92,7 +92,7 @@ impl Named for Ffn {
 /// chunk stay in cache instead of streaming a `[rows, hidden]` buffer through memory.
 const FFN_CHUNK_ROWS: usize = 256;
 
-/// Apply a row-wise function to `x` in chunks of [`FFN_CHUNK_ROWS`] rows; outside autodiff the
+/// Apply a row-wise function to `x` in chunks of at most [`FFN_CHUNK_ROWS`] rows; outside autodiff the
 /// chunks run in parallel on the rayon pool (the CPU backend runs elementwise ops on the calling
 /// thread, so this is what uses every core when the batch has a single sample).
 ///
@@ -108,12 +108,19 @@ pub(crate) fn by_row_chunks(x: Tensor<3>, f: impl Fn(Tensor<2>) -> Tensor<2> + S
     let out = if rows <= FFN_CHUNK_ROWS || flat.is_autodiff() {
         f(flat)
     } else {
+        // An even number of near-equal chunks: equal halves for two threads.
+        let mut n_chunks = rows.div_ceil(FFN_CHUNK_ROWS);
+        n_chunks += n_chunks % 2;
+        let chunk = rows.div_ceil(n_chunks);
         let chunks: Vec<Tensor<2>> = (0..rows)
-            .step_by(FFN_CHUNK_ROWS)
-            .map(|s| flat.clone().narrow(0, s, FFN_CHUNK_ROWS.min(rows - s)))
+            .step_by(chunk)
+            .map(|s| flat.clone().narrow(0, s, chunk.min(rows - s)))
             .collect();
         let parts = if crate::parallel::splittable(&flat) {
-            chunks.into_par_iter().map(&f).collect()
+            chunks
+                .into_par_iter()
+                .map(|c| crate::parallel::beside_others(|| f(c)))
+                .collect()
         } else {
             chunks.into_iter().map(&f).collect()
         };
