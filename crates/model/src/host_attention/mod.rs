@@ -484,29 +484,62 @@ impl RopeTables {
         transposed: bool,
         per_position: usize,
     ) {
-        let (dh, half) = (self.dh, self.dh / 2);
+        rotate_pieces(
+            rows,
+            (&self.cos, &self.sin),
+            self.dh,
+            [first_pos, per_position],
+            transposed,
+        );
+    }
+}
+
+/// Rotary-rotation pieces inside one register of the narrowest vector unit (AVX2).
+const ROPE_BLOCK: usize = 8;
+
+crate::host_math::vectorised! {
+    /// [`RopeTables::apply_grouped`]: rotates consecutive `dh`-wide pieces of `rows`,
+    /// `per_position` pieces at each position from `first_pos` on, with the tables
+    /// `(cos, sin)` `[positions, dh]`. Loops of [`ROPE_BLOCK`] fixed lanes over the two halves
+    /// (a head's half is 8 wide in the paper's model: a run-time loop of 8 stays scalar when
+    /// the compiler vectorises for 16), then the rest one by one; the same arithmetic either way.
+    fn rotate_pieces(
+        rows: &mut [f32],
+        tables: (&[f32], &[f32]),
+        dh: usize,
+        position: [usize; 2],
+        transposed: bool,
+    ) {
+        let [first_pos, per_position] = position;
+        let half = dh / 2;
+        let (cos, sin) = tables;
+        // (lo, hi) of one rotation from (a, b) = (lo, hi) before it.
+        let rotate = |a: f32, b: f32, [c_lo, c_hi, s_lo, s_hi]: [f32; 4]| {
+            if transposed {
+                (a * c_lo + b * s_hi, b * c_hi - a * s_lo)
+            } else {
+                (a * c_lo - b * s_lo, b * c_hi + a * s_hi)
+            }
+        };
         for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
             let t = first_pos + r / per_position;
-            let (cs, sn) = (
-                &self.cos[t * dh..(t + 1) * dh],
-                &self.sin[t * dh..(t + 1) * dh],
-            );
+            let (cs, sn) = (&cos[t * dh..(t + 1) * dh], &sin[t * dh..(t + 1) * dh]);
             let (lo, hi) = row.split_at_mut(half);
             let (c_lo, c_hi) = cs.split_at(half);
             let (s_lo, s_hi) = sn.split_at(half);
-            // Straight loops over the two halves (no scratch row), so they vectorise.
-            if transposed {
-                for c in 0..half {
-                    let (a, b) = (lo[c], hi[c]);
-                    lo[c] = a * c_lo[c] + b * s_hi[c];
-                    hi[c] = b * c_hi[c] - a * s_lo[c];
+            let mut c = 0;
+            while c + ROPE_BLOCK <= half {
+                let block = c..c + ROPE_BLOCK;
+                let (lo, hi) = (&mut lo[block.clone()], &mut hi[block.clone()]);
+                let (c_lo, c_hi) = (&c_lo[block.clone()], &c_hi[block.clone()]);
+                let (s_lo, s_hi) = (&s_lo[block.clone()], &s_hi[block]);
+                for k in 0..ROPE_BLOCK {
+                    (lo[k], hi[k]) = rotate(lo[k], hi[k], [c_lo[k], c_hi[k], s_lo[k], s_hi[k]]);
                 }
-            } else {
-                for c in 0..half {
-                    let (a, b) = (lo[c], hi[c]);
-                    lo[c] = a * c_lo[c] - b * s_lo[c];
-                    hi[c] = b * c_hi[c] + a * s_hi[c];
-                }
+                c += ROPE_BLOCK;
+            }
+            for k in c..half {
+                (lo[k], hi[k]) = rotate(lo[k], hi[k], [c_lo[k], c_hi[k], s_lo[k], s_hi[k]]);
             }
         }
     }
@@ -877,7 +910,13 @@ mod tests {
     #[test]
     fn local_mha_inference_matches_the_training_forward() {
         let device = crate::cpu();
-        for (b, w, s, heads, dh) in [(2, 5, 4, 3, 4), (1, 3, 16, 8, 16), (1, 1, 2, 1, 2)] {
+        // (the paper's sizes; blocks with remainders in queries, keys and channels; tiny ones)
+        for (b, w, s, heads, dh) in [
+            (1, 3, 16, 8, 16),
+            (2, 4, 6, 2, 20),
+            (2, 5, 4, 3, 4),
+            (1, 1, 2, 1, 2),
+        ] {
             let (n, d) = (w * s, heads * dh);
             // the second row: its last window and one more token are padding
             let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < n - s - 1).collect();
