@@ -28,6 +28,8 @@
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
+#[cfg(target_arch = "x86_64")]
+mod local_window16;
 pub(crate) mod train;
 
 /// `true` when the kernels here can run tensors like `q`: f32 on the CPU backend, no autodiff
@@ -291,6 +293,11 @@ pub(crate) fn local_mha_attention(
     // window's rows are gathered once for all heads (whole rows), each head reads its column
     // block of them and writes its column block of the output.
     let dims = LocalMhaDims { w, s, heads, d };
+    #[cfg(target_arch = "x86_64")]
+    let in_registers =
+        dh == local_window16::WIDTH && s == local_window16::WIDTH && local_window16::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    let in_registers = false;
     let mut out = vec![0f32; b * n * d];
     out.par_chunks_mut(s * d).enumerate().for_each_init(
         || {
@@ -298,7 +305,8 @@ pub(crate) fn local_mha_attention(
                 vec![0f32; s * d],
                 vec![0f32; 3 * s * d],
                 vec![0f32; 3 * s * d],
-                vec![0f32; s * 3 * s],
+                // the scores of a head, or the register kernel's mask and weights
+                vec![0f32; 2 * s * 3 * s],
             )
         },
         |(qs, ks, vs, scores), (task, o)| {
@@ -307,6 +315,12 @@ pub(crate) fn local_mha_attention(
             rope.rotate_heads(qs, 2 * s, heads);
             rope.rotate_heads(ks, 0, heads);
             let rows = &mask[task * s * 3 * s..(task + 1) * s * 3 * s];
+            #[cfg(target_arch = "x86_64")]
+            if in_registers {
+                // SAFETY: `available` checked that the CPU supports AVX-512F.
+                unsafe { local_window16::attend([qs, ks, vs], rows, d, scores, o) };
+                return;
+            }
             let bias_row = |i: usize| Some(&rows[i * 3 * s..(i + 1) * 3 * s]);
             for h in 0..heads {
                 let (qm, km, vm) = (
