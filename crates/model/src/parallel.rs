@@ -38,19 +38,23 @@ pub(crate) fn map_row_chunks<T: Send>(rows: usize, f: impl Fn(usize, usize) -> T
 /// ([`rayon::yield_now`]) and spins between jobs, so no section wakes anybody. Those workers
 /// burn their cores while `f` runs serial code, as OpenMP's spin-wait does.
 ///
-/// The helper jobs are queued before `f` starts, so any job `f` queues is younger than they are;
-/// rayon steals the oldest job first, so a job of `f` is only ever stolen after every helper was
-/// taken by another thread, and `f`'s thread never runs a helper (which would wait for `f`).
+/// Only a caller outside the pool gets the helpers (called from a worker, `f` just runs: the
+/// pool is busy with the caller's own parallel work). The helper jobs are then the first jobs
+/// of `f`'s worker, so every job `f` queues is younger than they are; rayon steals the oldest
+/// job first, so a job of `f` is only ever stolen after every helper was taken by another
+/// thread, and no thread runs a helper inside one of `f`'s jobs (where it would wait for `f`).
+/// The helpers stop when `f` returns or unwinds.
 ///
 /// While `f` runs, [`alone_on_pool`] is true on its thread.
 pub(crate) fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    if rayon::current_thread_index().is_some() {
+        return f();
+    }
     let done = AtomicBool::new(false);
     let helpers = rayon::current_num_threads().saturating_sub(1);
     with_helpers(helpers, &done, || {
-        let before = ALONE.replace(true);
-        let r = f();
-        ALONE.set(before);
-        r
+        let _alone = AloneWhile::set(true);
+        f()
     })
 }
 
@@ -59,13 +63,26 @@ thread_local! {
     static ALONE: Cell<bool> = const { Cell::new(false) };
 }
 
+/// Sets [`ALONE`] until dropped, then restores it (also when unwinding).
+struct AloneWhile(bool);
+
+impl AloneWhile {
+    fn set(alone: bool) -> Self {
+        Self(ALONE.replace(alone))
+    }
+}
+
+impl Drop for AloneWhile {
+    fn drop(&mut self) {
+        ALONE.set(self.0);
+    }
+}
+
 /// Run `f` (one of several parallel parts of a forward) with [`alone_on_pool`] false: its
 /// siblings keep the other threads busy.
 pub(crate) fn beside_others<R>(f: impl FnOnce() -> R) -> R {
-    let before = ALONE.replace(false);
-    let r = f();
-    ALONE.set(before);
-    r
+    let _alone = AloneWhile::set(false);
+    f()
 }
 
 /// Whether the calling thread runs a forward alone on the pool ([`on_pool`]): its kernels may
@@ -74,12 +91,20 @@ pub(crate) fn alone_on_pool() -> bool {
     ALONE.get()
 }
 
-/// `f` beside `n` helper jobs that run until `done` (see [`on_pool`]).
+/// Sets the flag when dropped: `f` returned or unwound.
+struct SetOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for SetOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Release);
+    }
+}
+
+/// `f` beside `n` helper jobs that run until `f` is done (see [`on_pool`]).
 fn with_helpers<R: Send>(n: usize, done: &AtomicBool, f: impl FnOnce() -> R + Send) -> R {
     if n == 0 {
-        let r = f();
-        done.store(true, Ordering::Release);
-        return r;
+        let _done = SetOnDrop(done);
+        return f();
     }
     rayon::join(|| with_helpers(n - 1, done, f), || keep_working(done)).0
 }
@@ -90,6 +115,33 @@ fn keep_working(done: &AtomicBool) {
         if rayon::yield_now() != Some(rayon::Yield::Executed) {
             std::hint::spin_loop();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The result comes back, the parallel sections inside run, the flag is set only inside, a
+    /// call from a worker runs in place, and a panic reaches the caller (the helpers stop).
+    #[test]
+    fn on_pool_runs_the_forward_beside_spinning_helpers() {
+        let sum = on_pool(|| {
+            assert!(alone_on_pool());
+            assert!(!beside_others(alone_on_pool));
+            (0..10_000u64).into_par_iter().map(|i| i * i).sum::<u64>()
+        });
+        assert_eq!(sum, (0..10_000u64).map(|i| i * i).sum::<u64>());
+        assert!(!alone_on_pool());
+        let nested = rayon::join(
+            || on_pool(|| rayon::current_thread_index().is_some()),
+            || (),
+        );
+        assert!(nested.0);
+        let caught = std::panic::catch_unwind(|| on_pool(|| panic!("inside")));
+        assert!(caught.is_err());
+        assert!(!alone_on_pool());
+        assert_eq!(on_pool(|| 7), 7);
     }
 }
 
