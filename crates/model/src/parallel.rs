@@ -118,6 +118,13 @@ fn keep_working(done: &AtomicBool) {
     }
 }
 
+/// Whether a forward whose inputs look like `x` may be split into parallel row chunks: not under
+/// autodiff (one graph, one pass) and only in f32 (a device configured for another default float
+/// type keeps that setting on the calling thread, so everything runs there).
+pub(crate) fn splittable<const D: usize>(x: &Tensor<D>) -> bool {
+    !x.is_autodiff() && x.dtype() == DType::F32
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -143,11 +150,4 @@ mod tests {
         assert!(!alone_on_pool());
         assert_eq!(on_pool(|| 7), 7);
     }
-}
-
-/// Whether a forward whose inputs look like `x` may be split into parallel row chunks: not under
-/// autodiff (one graph, one pass) and only in f32 (a device configured for another default float
-/// type keeps that setting on the calling thread, so everything runs there).
-pub(crate) fn splittable<const D: usize>(x: &Tensor<D>) -> bool {
-    !x.is_autodiff() && x.dtype() == DType::F32
 }
