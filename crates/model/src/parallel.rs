@@ -27,7 +27,7 @@ pub(crate) fn map_row_chunks<T: Send>(rows: usize, f: impl Fn(usize, usize) -> T
 }
 
 /// Run `f` on a rayon worker thread with every other worker of the pool kept awake until it
-/// returns, and return its result.
+/// returns (when allowed, see below), and return its result.
 ///
 /// A forward that runs as one pass (one row) still splits the rows of its big ops over the pool
 /// (the host kernels), hundreds of short parallel sections per forward. Left alone, the other
@@ -38,18 +38,25 @@ pub(crate) fn map_row_chunks<T: Send>(rows: usize, f: impl Fn(usize, usize) -> T
 /// ([`rayon::yield_now`]) and spins between jobs, so no section wakes anybody. Those workers
 /// burn their cores while `f` runs serial code, as OpenMP's spin-wait does.
 ///
-/// Only a caller outside the pool gets the helpers (called from a worker, `f` just runs: the
-/// pool is busy with the caller's own parallel work). The helper jobs are then the first jobs
-/// of `f`'s worker, so every job `f` queues is younger than they are; rayon steals the oldest
-/// job first, so a job of `f` is only ever stolen after every helper was taken by another
-/// thread, and no thread runs a helper inside one of `f`'s jobs (where it would wait for `f`).
-/// The helpers stop when `f` returns or unwinds.
+/// One such forward at a time gets the helpers, and only from a caller outside the pool; any
+/// other call just runs `f` where it is (a worker is busy with its caller's parallel work; a
+/// second forward beside a running one shares the pool as before). The helper jobs are then the
+/// only helpers in the pool and the first jobs of `f`'s worker, so every job `f` queues is younger than
+/// they are; rayon steals the oldest job first, so a job of `f` is only ever stolen after every
+/// helper was taken by another thread, and no thread runs a helper inside one of `f`'s jobs
+/// (where it would wait for `f`). Two forwards with helpers each could run each other's helper
+/// inside their own jobs and wait for one another. The helpers stop when `f` returns or unwinds.
 ///
 /// While `f` runs, [`alone_on_pool`] is true on its thread.
 pub(crate) fn on_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    if rayon::current_thread_index().is_some() {
+    if rayon::current_thread_index().is_some()
+        || HELPED
+            .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
+            .is_err()
+    {
         return f();
     }
+    let _helped = SetOnDrop(&HELPED, false);
     let done = AtomicBool::new(false);
     let helpers = rayon::current_num_threads().saturating_sub(1);
     with_helpers(helpers, &done, || {
@@ -91,19 +98,22 @@ pub(crate) fn alone_on_pool() -> bool {
     ALONE.get()
 }
 
-/// Sets the flag when dropped: `f` returned or unwound.
-struct SetOnDrop<'a>(&'a AtomicBool);
+/// Whether a forward runs with helpers ([`on_pool`]).
+static HELPED: AtomicBool = AtomicBool::new(false);
+
+/// Stores the value in the flag when dropped (when the scope returns or unwinds).
+struct SetOnDrop<'a>(&'a AtomicBool, bool);
 
 impl Drop for SetOnDrop<'_> {
     fn drop(&mut self) {
-        self.0.store(true, Ordering::Release);
+        self.0.store(self.1, Ordering::Release);
     }
 }
 
 /// `f` beside `n` helper jobs that run until `f` is done (see [`on_pool`]).
 fn with_helpers<R: Send>(n: usize, done: &AtomicBool, f: impl FnOnce() -> R + Send) -> R {
     if n == 0 {
-        let _done = SetOnDrop(done);
+        let _done = SetOnDrop(done, true);
         return f();
     }
     rayon::join(|| with_helpers(n - 1, done, f), || keep_working(done)).0
@@ -149,5 +159,19 @@ mod tests {
         assert!(caught.is_err());
         assert!(!alone_on_pool());
         assert_eq!(on_pool(|| 7), 7);
+        // Forwards from several threads at once: one gets the helpers, the others run in place.
+        let sums: Vec<u64> = std::thread::scope(|scope| {
+            let calls: Vec<_> = (0..4u64)
+                .map(|t| {
+                    scope.spawn(move || {
+                        on_pool(|| (0..20_000u64).into_par_iter().map(|i| i ^ t).sum::<u64>())
+                    })
+                })
+                .collect();
+            calls.into_iter().map(|c| c.join().unwrap()).collect()
+        });
+        for (t, sum) in sums.into_iter().enumerate() {
+            assert_eq!(sum, (0..20_000u64).map(|i| i ^ t as u64).sum::<u64>());
+        }
     }
 }
