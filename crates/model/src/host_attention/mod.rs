@@ -292,7 +292,7 @@ pub(crate) fn local_mha_attention(
     // One task per (batch, window), all heads, writing its rows of the output [B, N, d]: the
     // window's rows are gathered once for all heads (whole rows), each head reads its column
     // block of them and writes its column block of the output.
-    let dims = LocalMhaDims { w, s, heads, d };
+    let dims = LocalMhaDims { w, s, d };
     #[cfg(target_arch = "x86_64")]
     let in_registers =
         dh == local_window16::WIDTH && s == local_window16::WIDTH && local_window16::available();
@@ -311,7 +311,7 @@ pub(crate) fn local_mha_attention(
         },
         |(qs, ks, vs, scores), (task, o)| {
             let (bi, wi) = (task / w, task % w);
-            local_mha_window_rows(&x, [bi, wi], dims, scale, pad, [qs, ks, vs]);
+            local_mha_rows(&x, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
             rope.rotate_heads(qs, 2 * s, heads);
             rope.rotate_heads(ks, 0, heads);
             let rows = &mask[task * s * 3 * s..(task + 1) * s * 3 * s];
@@ -336,46 +336,6 @@ pub(crate) fn local_mha_attention(
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
 }
 
-/// The rows the `LocalMHA` task of window `wi` of batch `bi` reads from the packed qkv
-/// `[B, W·s, 3d]`, all heads: its `s` queries times `scale` into `qs` `[s, d]`, and the keys
-/// and values of its `3s` look-around tokens (`pad` outside the sequence) into `ks`, `vs`
-/// `[3s, d]`; not yet rotated. Head h is column block h of each.
-fn local_mha_window_rows(
-    x: &[f32],
-    [bi, wi]: [usize; 2],
-    dims: LocalMhaDims,
-    scale: f32,
-    pad: f32,
-    [qs, ks, vs]: [&mut [f32]; 3],
-) {
-    let LocalMhaDims { w, s, d, .. } = dims;
-    let (n, c3) = (w * s, 3 * d);
-    let token = |t: usize| (bi * n + t) * c3;
-    for (i, q) in qs.chunks_exact_mut(d).enumerate() {
-        let src = &x[token(wi * s + i)..][..d];
-        for (q, &v) in q.iter_mut().zip(src) {
-            *q = v * scale;
-        }
-    }
-    for part in 0..3 {
-        let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
-        for i in 0..s {
-            let dst = (part * s + i) * d..(part * s + i + 1) * d;
-            match src_win {
-                Some(sw) => {
-                    let t = token(sw * s + i);
-                    ks[dst.clone()].copy_from_slice(&x[t + d..t + 2 * d]);
-                    vs[dst].copy_from_slice(&x[t + 2 * d..t + 3 * d]);
-                }
-                None => {
-                    ks[dst.clone()].fill(pad);
-                    vs[dst].fill(pad);
-                }
-            }
-        }
-    }
-}
-
 /// One task of `LocalMHA`: batch, head, window.
 #[derive(Clone, Copy)]
 struct LocalMhaTask {
@@ -385,6 +345,19 @@ struct LocalMhaTask {
 }
 
 impl LocalMhaTask {
+    /// [`local_mha_rows`] of this task's head (width `dh`): `qs` `[s, dh]`, `ks`, `vs`
+    /// `[3s, dh]`; `consts` = [scale, pad].
+    fn read_rows(
+        self,
+        x: &[f32],
+        dims: LocalMhaDims,
+        dh: usize,
+        consts: [f32; 2],
+        bufs: [&mut [f32]; 3],
+    ) {
+        local_mha_rows(x, [self.b, self.w], dims, [self.h * dh, dh], consts, bufs);
+    }
+
     /// Task `index` of the `(batch, head, window)` enumeration, windows fastest.
     fn of_index(index: usize, windows: usize, heads: usize) -> Self {
         let (bh, w) = (index / windows, index % windows);
@@ -396,46 +369,45 @@ impl LocalMhaTask {
     }
 }
 
-/// `LocalMHA`'s sizes: windows per sequence, window, heads, model width.
+/// `LocalMHA`'s sizes: windows per sequence, window, model width.
 #[derive(Clone, Copy)]
 struct LocalMhaDims {
     w: usize,
     s: usize,
-    heads: usize,
     d: usize,
 }
 
-/// The rows one `LocalMHA` task reads from the packed qkv `[B, W·s, 3d]`: its `s` queries
-/// times `scale` into `qs` `[s, dh]`, and the keys and values of its `3s` look-around tokens
-/// (`pad` outside the sequence) into `ks`, `vs` `[3s, dh]`; not yet rotated.
+/// The rows the `LocalMHA` task of window `wi` of batch `bi` reads from the packed qkv
+/// `[B, W·s, 3d]`, columns `first..first + width` of each of q, k and v (one head, or all heads
+/// side by side): its `s` queries times `scale` into `qs` `[s, width]`, and the keys and values
+/// of its `3s` look-around tokens (`pad` outside the sequence) into `ks`, `vs` `[3s, width]`;
+/// not yet rotated.
 fn local_mha_rows(
     x: &[f32],
-    at: LocalMhaTask,
+    [bi, wi]: [usize; 2],
     dims: LocalMhaDims,
-    scale: f32,
-    pad: f32,
+    [first, width]: [usize; 2],
+    [scale, pad]: [f32; 2],
     [qs, ks, vs]: [&mut [f32]; 3],
 ) {
-    let LocalMhaDims { w, s, heads, d } = dims;
-    let dh = d / heads;
+    let LocalMhaDims { w, s, d } = dims;
     let (n, c3) = (w * s, 3 * d);
-    let col = |which: usize| which * d + at.h * dh;
-    let token = |t: usize| (at.b * n + t) * c3;
-    for i in 0..s {
-        let src = token(at.w * s + i) + col(0);
-        for c in 0..dh {
-            qs[i * dh + c] = x[src + c] * scale;
+    let token = |t: usize| (bi * n + t) * c3 + first;
+    for (i, q) in qs.chunks_exact_mut(width).enumerate() {
+        let src = &x[token(wi * s + i)..][..width];
+        for (q, &v) in q.iter_mut().zip(src) {
+            *q = v * scale;
         }
     }
     for part in 0..3 {
-        let src_win = (at.w + part).checked_sub(1).filter(|&sw| sw < w);
+        let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
         for i in 0..s {
-            let dst = (part * s + i) * dh..(part * s + i + 1) * dh;
+            let dst = (part * s + i) * width..(part * s + i + 1) * width;
             match src_win {
                 Some(sw) => {
                     let t = token(sw * s + i);
-                    ks[dst.clone()].copy_from_slice(&x[t + col(1)..t + col(1) + dh]);
-                    vs[dst].copy_from_slice(&x[t + col(2)..t + col(2) + dh]);
+                    ks[dst.clone()].copy_from_slice(&x[t + d..t + d + width]);
+                    vs[dst].copy_from_slice(&x[t + 2 * d..t + 2 * d + width]);
                 }
                 None => {
                     ks[dst.clone()].fill(pad);
@@ -471,33 +443,24 @@ impl RopeTables {
     /// In place, row r at position `first_pos + r`: x·cos + rotate_half(x)·sin, where
     /// rotate_half([a | b]) = [−b | a]. rows: [R, dh]
     fn rotate(&self, rows: &mut [f32], first_pos: usize) {
-        self.apply(rows, first_pos, false);
+        self.apply(rows, [first_pos, 1], false);
     }
 
     /// The transpose of [`Self::rotate`] (its backward): dy·cos + rotate_halfᵀ(dy·sin), where
     /// rotate_halfᵀ([c | e]) = [e | −c]. rows: [R, dh]
     fn rotate_transposed(&self, rows: &mut [f32], first_pos: usize) {
-        self.apply(rows, first_pos, true);
+        self.apply(rows, [first_pos, 1], true);
     }
 
     /// [`Self::rotate`] of rows that hold `heads` heads side by side: row r (all its heads) at
     /// position `first_pos + r`. rows: [R, heads·dh]
     fn rotate_heads(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
-        self.apply_grouped(rows, first_pos, false, heads);
+        self.apply(rows, [first_pos, heads], false);
     }
 
-    fn apply(&self, rows: &mut [f32], first_pos: usize, transposed: bool) {
-        self.apply_grouped(rows, first_pos, transposed, 1);
-    }
-
-    /// Rotates consecutive `dh`-wide pieces of `rows`, `per_position` pieces at each position.
-    fn apply_grouped(
-        &self,
-        rows: &mut [f32],
-        first_pos: usize,
-        transposed: bool,
-        per_position: usize,
-    ) {
+    /// Rotates consecutive `dh`-wide pieces of `rows`, `per_position` pieces at each position
+    /// from `first_pos` on.
+    fn apply(&self, rows: &mut [f32], [first_pos, per_position]: [usize; 2], transposed: bool) {
         rotate_pieces(
             rows,
             (&self.cos, &self.sin),
@@ -512,7 +475,7 @@ impl RopeTables {
 const ROPE_BLOCK: usize = 8;
 
 crate::host_math::vectorised! {
-    /// [`RopeTables::apply_grouped`]: rotates consecutive `dh`-wide pieces of `rows`,
+    /// [`RopeTables::apply`]: rotates consecutive `dh`-wide pieces of `rows`,
     /// `per_position` pieces at each position from `first_pos` on, with the tables
     /// `(cos, sin)` `[positions, dh]`. Loops of [`ROPE_BLOCK`] fixed lanes over the two halves
     /// (a head's half is 8 wide in the paper's model: a run-time loop of 8 stays scalar when

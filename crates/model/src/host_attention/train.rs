@@ -28,8 +28,8 @@
 //! kernels), so they give 0 and pass no gradient, where PyTorch gives NaN.
 
 use super::{
-    Bias, BiasMode, LocalMhaDims, LocalMhaTask, Mat, RopeTables, local_mha_rows, look_around_rows,
-    merge_heads, softmax_row,
+    Bias, BiasMode, LocalMhaDims, LocalMhaTask, Mat, RopeTables, look_around_rows, merge_heads,
+    softmax_row,
 };
 use crate::dropout_mask::{DropMask, fill_keep_mask};
 use rayon::prelude::*;
@@ -512,7 +512,7 @@ pub(crate) fn local_mha_forward(
         "LocalMHA shapes"
     );
     let rope = RopeTables::new(inv_freq, dh, 3 * s);
-    let dims = LocalMhaDims { w, s, heads, d };
+    let dims = LocalMhaDims { w, s, d };
     let scale = 1.0 / (dh as f32).sqrt();
     let tasks = b * heads * w;
     let mut per_head = vec![0f32; tasks * s * dh];
@@ -533,7 +533,7 @@ pub(crate) fn local_mha_forward(
                 |(qs, ks, vs), (task, (o, p))| {
                     let at = LocalMhaTask::of_index(task, w, heads);
                     let (bi, wi) = (at.b, at.w);
-                    local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
+                    at.read_rows(qkv, dims, dh, [scale, pad], [qs, ks, vs]);
                     rope.rotate(qs, 2 * s);
                     rope.rotate(ks, 0);
                     let (km, vm) = (Mat::dense(ks, 3 * s, dh), Mat::dense(vs, 3 * s, dh));
@@ -575,7 +575,7 @@ pub(crate) fn local_mha_backward(
         "LocalMHA shapes"
     );
     let rope = RopeTables::new(inv_freq, dh, 3 * s);
-    let dims = LocalMhaDims { w, s, heads, d };
+    let dims = LocalMhaDims { w, s, d };
     let scale = 1.0 / (dh as f32).sqrt();
     let (rows, la) = (s * dh, 3 * s * dh);
     // Per task: dq [s, dh] and the look-around dk, dv [3s, dh].
@@ -599,7 +599,7 @@ pub(crate) fn local_mha_backward(
                 |(qs, ks, vs, ds), (task, ((dq, dk), dv))| {
                     let at = LocalMhaTask::of_index(task, w, heads);
                     let (bi, hi, wi) = (at.b, at.h, at.w);
-                    local_mha_rows(qkv, at, dims, scale, pad, [qs, ks, vs]);
+                    at.read_rows(qkv, dims, dh, [scale, pad], [qs, ks, vs]);
                     rope.rotate(qs, 2 * s);
                     rope.rotate(ks, 0);
                     let p = &weights[task * s * 3 * s..(task + 1) * s * 3 * s];
