@@ -119,7 +119,7 @@ pub(crate) fn attention(
                     Mat::dense(ks, lk, dh),
                     Mat::dense(vs, lk, dv),
                 );
-                head(qm, km, vm, (o, dv), scores, scale, bias_row, BiasMode::Add);
+                head::<false>(qm, km, vm, (o, dv), scores, scale, bias_row, BiasMode::Add);
             },
         );
     }
@@ -169,7 +169,7 @@ pub(crate) fn block_local_attention(
                 Mat::dense(ks, 3 * s, d),
                 Mat::dense(vs, 3 * s, d),
             );
-            head(
+            head::<false>(
                 qm,
                 km,
                 vm,
@@ -244,7 +244,7 @@ pub(crate) fn packed_attention(
                 let km = Mat::strided(kv_data, base + k_col, ckv, lk, dh);
                 let vm = Mat::strided(kv_data, base + v_col, ckv, lk, dh);
                 let bias_row = |i| bias.as_ref().map(|bs| bs.row(bi, hi, i));
-                head(qm, km, vm, (o, dh), scores, scale, bias_row, BiasMode::Add);
+                head::<false>(qm, km, vm, (o, dh), scores, scale, bias_row, BiasMode::Add);
             },
         );
     }
@@ -288,85 +288,105 @@ pub(crate) fn local_mha_attention(
         dh <= MAX_LOCAL_HEAD_WIDTH,
         "head width {dh} > {MAX_LOCAL_HEAD_WIDTH}"
     );
-    let scale = 1.0 / (dh as f32).sqrt();
-    // One task per (batch, window), all heads, writing its rows of the output [B, N, d]: the
-    // window's rows are gathered once for all heads (whole rows), each head reads its column
-    // block of them and writes its column block of the output.
-    let dims = LocalMhaDims { w, s, d };
-    #[cfg(target_arch = "x86_64")]
-    let in_registers =
-        dh == local_window16::WIDTH && s == local_window16::WIDTH && local_window16::available();
-    #[cfg(not(target_arch = "x86_64"))]
-    let in_registers = false;
-    let mut out = vec![0f32; b * n * d];
-    out.par_chunks_mut(s * d).enumerate().for_each_init(
-        || {
-            (
-                vec![0f32; s * d],
-                vec![0f32; 3 * s * d],
-                vec![0f32; 3 * s * d],
-                // the scores of a head, or the register kernel's mask and weights
-                vec![0f32; 2 * s * 3 * s],
-            )
-        },
-        |(qs, ks, vs, scores), (task, o)| {
-            let (bi, wi) = (task / w, task % w);
-            local_mha_rows(&x, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
-            rope.rotate_heads(qs, 2 * s, heads);
-            rope.rotate_heads(ks, 0, heads);
-            let rows = &mask[task * s * 3 * s..(task + 1) * s * 3 * s];
-            #[cfg(target_arch = "x86_64")]
-            if in_registers {
-                // SAFETY: `available` checked that the CPU supports AVX-512F.
-                unsafe { local_window16::attend([qs, ks, vs], rows, d, scores, o) };
-                return;
-            }
-            let bias_row = |i: usize| Some(&rows[i * 3 * s..(i + 1) * 3 * s]);
-            for h in 0..heads {
-                let (qm, km, vm) = (
-                    Mat::strided(qs, h * dh, d, s, dh),
-                    Mat::strided(ks, h * dh, d, 3 * s, dh),
-                    Mat::strided(vs, h * dh, d, 3 * s, dh),
-                );
-                let o = &mut o[h * dh..];
-                head(qm, km, vm, (o, d), scores, 1.0, bias_row, BiasMode::Replace);
-            }
-        },
-    );
+    let in_registers = local_mha_in_registers(dh, s);
+    let dims = [b, w, s, d];
+    let out = local_mha_windows::<false>(&x, &mask, dims, heads, (&rope, pad), in_registers, None);
     Tensor::<3>::from_data(TensorData::new(out, [b, n, d]), &device)
 }
 
-/// One task of `LocalMHA`: batch, head, window.
-#[derive(Clone, Copy)]
-struct LocalMhaTask {
-    b: usize,
-    h: usize,
-    w: usize,
+/// Whether `LocalMHA` windows of `s` tokens and heads `dh` wide run in the register kernels
+/// ([`local_window16`]); they keep the softmax weights transposed (see
+/// [`local_mha_windows`]).
+fn local_mha_in_registers(dh: usize, s: usize) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    return dh == local_window16::WIDTH
+        && s == local_window16::WIDTH
+        && local_window16::available();
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
-impl LocalMhaTask {
-    /// [`local_mha_rows`] of this task's head (width `dh`): `qs` `[s, dh]`, `ks`, `vs`
-    /// `[3s, dh]`; `consts` = [scale, pad].
-    fn read_rows(
-        self,
-        x: &[f32],
-        dims: LocalMhaDims,
-        dh: usize,
-        consts: [f32; 2],
-        bufs: [&mut [f32]; 3],
-    ) {
-        local_mha_rows(x, [self.b, self.w], dims, [self.h * dh, dh], consts, bufs);
-    }
-
-    /// Task `index` of the `(batch, head, window)` enumeration, windows fastest.
-    fn of_index(index: usize, windows: usize, heads: usize) -> Self {
-        let (bh, w) = (index / windows, index % windows);
-        Self {
-            b: bh / heads,
-            h: bh % heads,
-            w,
+/// `LocalMHA`'s attention, one task per (batch, window) for all heads: the window's rows are
+/// gathered once (whole rows), each head reads its column block of them and writes its column
+/// block of the output `[B, N, d]`. With `weights` (`[B·W·H, s·3s]`: window-major, then head)
+/// the softmax weights are kept for the training backward — `[s, 3s]` per head, or `[3s, s]`
+/// (transposed) `in_registers` (which needs [`local_mha_in_registers`]). `EXACT`: the training
+/// kernels' exp (see [`softmax_row`]).
+/// x: [B, N, 3d] (packed q | k | v), mask: [B, 1, W, s, 3s]
+#[allow(clippy::too_many_arguments)]
+fn local_mha_windows<const EXACT: bool>(
+    x: &[f32],
+    mask: &[f32],
+    [b, w, s, d]: [usize; 4],
+    heads: usize,
+    (rope, pad): (&RopeTables, f32),
+    in_registers: bool,
+    weights: Option<&mut [f32]>,
+) -> Vec<f32> {
+    let dh = d / heads;
+    let scale = 1.0 / (dh as f32).sqrt();
+    let dims = LocalMhaDims { w, s, d };
+    assert!(
+        !in_registers || local_mha_in_registers(dh, s),
+        "the register kernels do not take heads of {dh} and windows of {s} here"
+    );
+    let block = s * 3 * s;
+    let mut out = vec![0f32; b * w * s * d];
+    let window = |(qs, ks, vs, scratch): &mut (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>),
+                  win: usize,
+                  o: &mut [f32],
+                  kept: Option<&mut [f32]>| {
+        let (bi, wi) = (win / w, win % w);
+        local_mha_rows(x, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
+        rope.rotate_heads(qs, 2 * s, heads);
+        rope.rotate_heads(ks, 0, heads);
+        let rows = &mask[win * block..(win + 1) * block];
+        // the scratch: the register kernel's transposed mask, then one head's weights unless
+        // they are kept
+        let (mask_t, own) = scratch.split_at_mut(block);
+        let weights = kept.unwrap_or(own);
+        #[cfg(target_arch = "x86_64")]
+        if in_registers {
+            // SAFETY: `local_mha_in_registers` (asserted above) checked that the CPU supports
+            // AVX-512F.
+            unsafe { local_window16::attend::<EXACT>([qs, ks, vs], rows, d, (mask_t, weights), o) };
+            return;
         }
+        let per_head = weights.len() >= heads * block;
+        let bias_row = |i: usize| Some(&rows[i * 3 * s..(i + 1) * 3 * s]);
+        for h in 0..heads {
+            let (qm, km, vm) = (
+                Mat::strided(qs, h * dh, d, s, dh),
+                Mat::strided(ks, h * dh, d, 3 * s, dh),
+                Mat::strided(vs, h * dh, d, 3 * s, dh),
+            );
+            let p = &mut weights[if per_head { h * block } else { 0 }..][..block];
+            let o = &mut o[h * dh..];
+            head::<EXACT>(qm, km, vm, (o, d), p, 1.0, bias_row, BiasMode::Replace);
+        }
+    };
+    let bufs = || {
+        (
+            vec![0f32; s * d],
+            vec![0f32; 3 * s * d],
+            vec![0f32; 3 * s * d],
+            vec![0f32; 2 * block],
+        )
+    };
+    match weights {
+        Some(kept) => {
+            assert_eq!(kept.len(), b * w * heads * block, "LocalMHA weights");
+            out.par_chunks_mut(s * d)
+                .zip(kept.par_chunks_mut(heads * block))
+                .enumerate()
+                .for_each_init(bufs, |bufs, (win, (o, p))| window(bufs, win, o, Some(p)));
+        }
+        None => out
+            .par_chunks_mut(s * d)
+            .enumerate()
+            .for_each_init(bufs, |bufs, (win, o)| window(bufs, win, o, None)),
     }
+    out
 }
 
 /// `LocalMHA`'s sizes: windows per sequence, window, model width.
@@ -440,22 +460,17 @@ impl RopeTables {
         Self { cos, sin, dh }
     }
 
-    /// In place, row r at position `first_pos + r`: x·cos + rotate_half(x)·sin, where
-    /// rotate_half([a | b]) = [−b | a]. rows: [R, dh]
-    fn rotate(&self, rows: &mut [f32], first_pos: usize) {
-        self.apply(rows, [first_pos, 1], false);
-    }
-
-    /// The transpose of [`Self::rotate`] (its backward): dy·cos + rotate_halfᵀ(dy·sin), where
-    /// rotate_halfᵀ([c | e]) = [e | −c]. rows: [R, dh]
-    fn rotate_transposed(&self, rows: &mut [f32], first_pos: usize) {
-        self.apply(rows, [first_pos, 1], true);
-    }
-
-    /// [`Self::rotate`] of rows that hold `heads` heads side by side: row r (all its heads) at
-    /// position `first_pos + r`. rows: [R, heads·dh]
+    /// In place, row r (all its `heads` heads, side by side) at position `first_pos + r`:
+    /// x·cos + rotate_half(x)·sin per head, where rotate_half([a | b]) = [−b | a].
+    /// rows: [R, heads·dh]
     fn rotate_heads(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
         self.apply(rows, [first_pos, heads], false);
+    }
+
+    /// The transpose of [`Self::rotate_heads`] (its backward): dy·cos + rotate_halfᵀ(dy·sin),
+    /// where rotate_halfᵀ([c | e]) = [e | −c]. rows: [R, heads·dh]
+    fn rotate_heads_transposed(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
+        self.apply(rows, [first_pos, heads], true);
     }
 
     /// Rotates consecutive `dh`-wide pieces of `rows`, `per_position` pieces at each position
@@ -565,7 +580,7 @@ impl<'a> Mat<'a> {
 /// One (batch, head) pair: o = softmax(scale·q·kᵀ ⊕ bias)·v.
 /// q: [Lq, dh], k: [Lk, dh], v: [Lk, dv], o: [Lq, dv] (dense), scores: scratch >= [Lq, Lk]
 #[allow(clippy::too_many_arguments)]
-fn head<'a>(
+fn head<'a, const EXACT: bool>(
     q: Mat,
     k: Mat,
     v: Mat,
@@ -611,7 +626,7 @@ fn head<'a>(
         );
     }
     for i in 0..lq {
-        softmax_row::<false>(&mut scores[i * lk..(i + 1) * lk], bias_row(i), mode);
+        softmax_row::<EXACT>(&mut scores[i * lk..(i + 1) * lk], bias_row(i), mode);
     }
     // SAFETY: as above.
     unsafe {
@@ -817,7 +832,7 @@ mod tests {
         assert!(out.iter().all(|&x| x == 0.0));
     }
 
-    fn max_diff(a: Vec<f32>, b: Vec<f32>) -> f32 {
+    pub(super) fn max_diff(a: Vec<f32>, b: Vec<f32>) -> f32 {
         assert_eq!(a.len(), b.len());
         a.iter()
             .zip(&b)
@@ -825,7 +840,7 @@ mod tests {
             .fold(0f32, f32::max)
     }
 
-    fn wave(n: usize, seed: f32) -> Vec<f32> {
+    pub(super) fn wave(n: usize, seed: f32) -> Vec<f32> {
         (0..n)
             .map(|i| (i as f32 * 0.37 + seed).sin() * 2.0)
             .collect()
@@ -880,10 +895,10 @@ mod tests {
         assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
     }
 
-    /// The inference `LocalMHA` kernel (all heads of a window per task) against the training
-    /// kernel's forward (one head of a window per task; checked against the decomposed form in
-    /// `nn::attention_grad`), with padded tokens, a fully padded window (its queries average
-    /// all look-around values, pads included) and the pad slots at both ends.
+    /// The inference `LocalMHA` kernels (the register kernel at the paper's sizes where the CPU
+    /// has it) against the training forward in its `gemm` form (checked against the
+    /// decomposed form in `nn::attention_grad`), with padded tokens, a fully padded window (its
+    /// queries average all look-around values, pads included) and the pad slots at both ends.
     #[test]
     fn local_mha_inference_matches_the_training_forward() {
         let device = crate::cpu();
@@ -906,8 +921,15 @@ mod tests {
             let qkv_t =
                 Tensor::<3>::from_data(TensorData::new(qkv.clone(), [b, n, 3 * d]), &device);
             let got = local_mha_attention(qkv_t, mask.bias, heads, s, &inv_freq, -1.0);
-            let (want, _) =
-                train::local_mha_forward(&qkv, &mask_vals, [b, w, s, d], heads, &inv_freq, -1.0);
+            let (want, _) = train::local_mha_forward_in(
+                false,
+                &qkv,
+                &mask_vals,
+                [b, w, s, d],
+                heads,
+                &inv_freq,
+                -1.0,
+            );
             let worst = max_diff(crate::to_vec(got), want);
             assert!(
                 worst < 1e-5,

@@ -27,9 +27,11 @@
 //! ([`crate::dropout_mask::fill_keep_mask`]). Rows without a finite logit have P = 0 (as in the inference
 //! kernels), so they give 0 and pass no gradient, where PyTorch gives NaN.
 
+#[cfg(target_arch = "x86_64")]
+use super::local_window16;
 use super::{
-    Bias, BiasMode, LocalMhaDims, LocalMhaTask, Mat, RopeTables, look_around_rows, merge_heads,
-    softmax_row,
+    Bias, BiasMode, LocalMhaDims, Mat, RopeTables, local_mha_in_registers, local_mha_rows,
+    local_mha_windows, look_around_rows, merge_heads, softmax_row,
 };
 use crate::dropout_mask::{DropMask, fill_keep_mask};
 use rayon::prelude::*;
@@ -99,6 +101,19 @@ impl PackedShapes {
 
 /// dst `[m, n]` (dense) = beta · op(a) · op(b), where op transposes when asked.
 fn matmul_into(dst: &mut [f32], a: Mat, ta: bool, b: Mat, tb: bool, beta: f32) {
+    let n = if tb { b.rows } else { b.cols };
+    matmul_rows_into((dst, n), a, ta, b, tb, beta);
+}
+
+/// [`matmul_into`] into rows `dst_rs` apart (a column block of a wider matrix).
+fn matmul_rows_into(
+    (dst, dst_rs): (&mut [f32], usize),
+    a: Mat,
+    ta: bool,
+    b: Mat,
+    tb: bool,
+    beta: f32,
+) {
     let (m, ka, a_rs, a_cs) = if ta {
         (a.cols, a.rows, 1, a.rs as isize)
     } else {
@@ -110,17 +125,22 @@ fn matmul_into(dst: &mut [f32], a: Mat, ta: bool, b: Mat, tb: bool, beta: f32) {
         (b.rows, b.cols, b.rs as isize, 1)
     };
     assert_eq!(ka, kb, "inner dimensions disagree");
-    assert!(dst.len() >= m * n, "destination too small");
     if m == 0 || n == 0 {
         return;
     }
+    assert!(
+        dst_rs >= n && dst.len() >= (m - 1) * dst_rs + n,
+        "destination too small"
+    );
     if ka == 0 {
-        dst[..m * n].fill(0.0);
+        for row in 0..m {
+            dst[row * dst_rs..row * dst_rs + n].fill(0.0);
+        }
         return;
     }
     // SAFETY: `Mat::strided` checked that a and b lie inside their slices (a transposed view
-    // reads the same elements), dst holds m·n values (checked above), and the strides passed
-    // are exactly those layouts.
+    // reads the same elements), dst holds m rows of n values dst_rs apart (checked above), and
+    // the strides passed are exactly those layouts.
     unsafe {
         gemm::gemm(
             m,
@@ -128,7 +148,7 @@ fn matmul_into(dst: &mut [f32], a: Mat, ta: bool, b: Mat, tb: bool, beta: f32) {
             ka,
             dst.as_mut_ptr(),
             1,
-            n as isize,
+            dst_rs as isize,
             false,
             a.ptr(),
             a_cs,
@@ -490,10 +510,25 @@ pub(crate) fn block_local_backward(
 }
 
 /// Model B's `LocalMHA` (see [`super::local_mha_attention`]), training forward: the output
-/// `[b, w·s, d]` and the softmax weights `[b·heads·w, s, 3s]`.
+/// `[b, w·s, d]` and the softmax weights `[b·w·heads, s·3s]` (window-major, in the layout of
+/// `super::local_mha_windows`, which both passes share).
 /// qkv: [b, w·s, 3d], mask: [b, 1, w, s, 3s] (replaces a logit wherever non-zero),
 /// inv_freq: [dh/2]
 pub(crate) fn local_mha_forward(
+    qkv: &[f32],
+    mask: &[f32],
+    dims: [usize; 4],
+    heads: usize,
+    inv_freq: &[f32],
+    pad: f32,
+) -> (Vec<f32>, Vec<f32>) {
+    let in_registers = local_mha_in_registers(dims[3] / heads, dims[2]);
+    local_mha_forward_in(in_registers, qkv, mask, dims, heads, inv_freq, pad)
+}
+
+/// [`local_mha_forward`] in the register kernels or not (they must take the sizes).
+pub(super) fn local_mha_forward_in(
+    in_registers: bool,
     qkv: &[f32],
     mask: &[f32],
     [b, w, s, d]: [usize; 4],
@@ -502,62 +537,57 @@ pub(crate) fn local_mha_forward(
     pad: f32,
 ) -> (Vec<f32>, Vec<f32>) {
     let dh = d / heads;
-    let n = w * s;
     assert!(
         dh <= super::MAX_LOCAL_HEAD_WIDTH && 2 * inv_freq.len() == dh,
         "head width {dh}"
     );
     assert!(
-        qkv.len() == b * n * 3 * d && mask.len() == b * w * s * 3 * s,
+        qkv.len() == b * w * s * 3 * d && mask.len() == b * w * s * 3 * s,
         "LocalMHA shapes"
     );
     let rope = RopeTables::new(inv_freq, dh, 3 * s);
-    let dims = LocalMhaDims { w, s, d };
-    let scale = 1.0 / (dh as f32).sqrt();
-    let tasks = b * heads * w;
-    let mut per_head = vec![0f32; tasks * s * dh];
-    let mut weights = vec![0f32; tasks * s * 3 * s];
-    if s * dh > 0 {
-        per_head
-            .par_chunks_mut(s * dh)
-            .zip(weights.par_chunks_mut(s * 3 * s))
-            .enumerate()
-            .for_each_init(
-                || {
-                    (
-                        vec![0f32; s * dh],
-                        vec![0f32; 3 * s * dh],
-                        vec![0f32; 3 * s * dh],
-                    )
-                },
-                |(qs, ks, vs), (task, (o, p))| {
-                    let at = LocalMhaTask::of_index(task, w, heads);
-                    let (bi, wi) = (at.b, at.w);
-                    at.read_rows(qkv, dims, dh, [scale, pad], [qs, ks, vs]);
-                    rope.rotate(qs, 2 * s);
-                    rope.rotate(ks, 0);
-                    let (km, vm) = (Mat::dense(ks, 3 * s, dh), Mat::dense(vs, 3 * s, dh));
-                    matmul_into(p, Mat::dense(qs, s, dh), false, km, true, 1.0);
-                    let rows = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
-                    for (i, prow) in p.chunks_exact_mut(3 * s).enumerate() {
-                        let row = &rows[i * 3 * s..(i + 1) * 3 * s];
-                        softmax_row::<true>(prow, Some(row), BiasMode::Replace);
-                    }
-                    matmul_into(o, Mat::dense(p, s, 3 * s), false, vm, false, 1.0);
-                },
-            );
-    }
-    (merge_heads(&per_head, b, heads, n, dh), weights)
+    let mut weights = vec![0f32; b * w * heads * s * 3 * s];
+    let out = local_mha_windows::<true>(
+        qkv,
+        mask,
+        [b, w, s, d],
+        heads,
+        (&rope, pad),
+        in_registers,
+        Some(&mut weights),
+    );
+    (out, weights)
 }
 
 /// Model B's `LocalMHA`, training backward: the gradient of the packed qkv `[b, w·s, 3d]`
-/// given the forward's weights and the output gradient `[b, w·s, d]`.
+/// given the forward's weights and the output gradient `[b, w·s, d]`. One task per (batch,
+/// window) for all heads, as the forward.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn local_mha_backward(
     qkv: &[f32],
     mask: &[f32],
     weights: &[f32],
     grad: &[f32],
+    dims: [usize; 4],
+    heads: usize,
+    inv_freq: &[f32],
+    pad: f32,
+) -> Vec<f32> {
+    let in_registers = local_mha_in_registers(dims[3] / heads, dims[2]);
+    local_mha_backward_in(
+        in_registers,
+        [qkv, mask, weights, grad],
+        dims,
+        heads,
+        inv_freq,
+        pad,
+    )
+}
+
+/// [`local_mha_backward`] in the register kernels or not (as the forward ran).
+fn local_mha_backward_in(
+    in_registers: bool,
+    [qkv, mask, weights, grad]: [&[f32]; 4],
     [b, w, s, d]: [usize; 4],
     heads: usize,
     inv_freq: &[f32],
@@ -565,23 +595,31 @@ pub(crate) fn local_mha_backward(
 ) -> Vec<f32> {
     let dh = d / heads;
     let n = w * s;
-    let tasks = b * heads * w;
+    let windows = b * w;
+    let block = s * 3 * s;
     assert!(
         dh <= super::MAX_LOCAL_HEAD_WIDTH && 2 * inv_freq.len() == dh,
         "head width {dh}"
     );
     assert!(
-        weights.len() == tasks * s * 3 * s && grad.len() == b * n * d,
+        weights.len() == windows * heads * block
+            && grad.len() == b * n * d
+            && qkv.len() == b * n * 3 * d
+            && mask.len() == windows * block,
         "LocalMHA shapes"
     );
     let rope = RopeTables::new(inv_freq, dh, 3 * s);
     let dims = LocalMhaDims { w, s, d };
     let scale = 1.0 / (dh as f32).sqrt();
-    let (rows, la) = (s * dh, 3 * s * dh);
-    // Per task: dq [s, dh] and the look-around dk, dv [3s, dh].
-    let mut gq = vec![0f32; tasks * rows];
-    let mut gk_la = vec![0f32; tasks * la];
-    let mut gv_la = vec![0f32; tasks * la];
+    assert!(
+        !in_registers || local_mha_in_registers(dh, s),
+        "the register kernels do not take heads of {dh} and windows of {s} here"
+    );
+    let (rows, la) = (s * d, 3 * s * d);
+    // Per window, all heads side by side: dq [s, d] and the look-around dk, dv [3s, d].
+    let mut gq = vec![0f32; windows * rows];
+    let mut gk_la = vec![0f32; windows * la];
+    let mut gv_la = vec![0f32; windows * la];
     if rows > 0 {
         gq.par_chunks_mut(rows)
             .zip(gk_la.par_chunks_mut(la))
@@ -593,36 +631,56 @@ pub(crate) fn local_mha_backward(
                         vec![0f32; rows],
                         vec![0f32; la],
                         vec![0f32; la],
-                        vec![0f32; s * 3 * s],
+                        vec![0f32; 2 * block],
                     )
                 },
-                |(qs, ks, vs, ds), (task, ((dq, dk), dv))| {
-                    let at = LocalMhaTask::of_index(task, w, heads);
-                    let (bi, hi, wi) = (at.b, at.h, at.w);
-                    at.read_rows(qkv, dims, dh, [scale, pad], [qs, ks, vs]);
-                    rope.rotate(qs, 2 * s);
-                    rope.rotate(ks, 0);
-                    let p = &weights[task * s * 3 * s..(task + 1) * s * 3 * s];
-                    let go = Mat::strided(grad, (bi * n + wi * s) * d + hi * dh, d, s, dh);
-                    let (km, vm) = (Mat::dense(ks, 3 * s, dh), Mat::dense(vs, 3 * s, dh));
-                    matmul_into(dv, Mat::dense(p, s, 3 * s), true, go, false, 1.0);
-                    matmul_into(ds, go, false, vm, true, 1.0);
-                    let masks = &mask[(bi * w + wi) * s * 3 * s..(bi * w + wi + 1) * s * 3 * s];
-                    softmax_backward(ds, p, 3 * s, |i| Some(&masks[i * 3 * s..(i + 1) * 3 * s]));
-                    let dsm = Mat::dense(ds, s, 3 * s);
-                    matmul_into(dq, dsm, false, km, false, 1.0);
-                    matmul_into(dk, dsm, true, Mat::dense(qs, s, dh), false, 1.0);
+                |(qs, ks, vs, scratch), (win, ((dq, dk), dv))| {
+                    let (bi, wi) = (win / w, win % w);
+                    local_mha_rows(qkv, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
+                    rope.rotate_heads(qs, 2 * s, heads);
+                    rope.rotate_heads(ks, 0, heads);
+                    let p = &weights[win * heads * block..(win + 1) * heads * block];
+                    let go = &grad[(bi * n + wi * s) * d..(bi * n + wi * s + s) * d];
+                    let masks = &mask[win * block..(win + 1) * block];
+                    let grads = [&mut dq[..], &mut dk[..], &mut dv[..]];
+                    if in_registers {
+                        // SAFETY: `local_mha_in_registers` (asserted above) checked that the CPU
+                        // supports AVX-512F (it is false on other architectures).
+                        #[cfg(target_arch = "x86_64")]
+                        unsafe {
+                            local_window16::attend_backward(
+                                [qs, ks, vs],
+                                go,
+                                p,
+                                masks,
+                                d,
+                                scratch,
+                                grads,
+                            );
+                        }
+                    } else {
+                        let sizes = [s, d, dh];
+                        local_mha_window_backward(
+                            [qs, ks, vs],
+                            go,
+                            p,
+                            masks,
+                            sizes,
+                            scratch,
+                            grads,
+                        );
+                    }
                     // Back through the rotations; the queries were scaled before theirs.
-                    rope.rotate_transposed(dq, 2 * s);
+                    rope.rotate_heads_transposed(dq, 2 * s, heads);
                     for x in dq.iter_mut() {
                         *x *= scale;
                     }
-                    rope.rotate_transposed(dk, 0);
+                    rope.rotate_heads_transposed(dk, 0, heads);
                 },
             );
     }
-    // Assemble [b, n, 3d] by windows of tokens: queries from their own task, keys and values
-    // summed over the three tasks whose look-around holds them (part p of window src + 1 - p).
+    // Assemble [b, n, 3d] by windows of tokens: queries from their own window, keys and values
+    // summed over the three windows whose look-around holds them (part p of window src + 1 - p).
     let c3 = 3 * d;
     let mut out = vec![0f32; b * n * c3];
     if s * c3 > 0 {
@@ -630,24 +688,114 @@ pub(crate) fn local_mha_backward(
             .enumerate()
             .for_each(|(win, dst)| {
                 let (bi, src) = (win / w, win % w);
-                for hi in 0..heads {
-                    let task = |wi: usize| (bi * heads + hi) * w + wi;
-                    let q_rows = &gq[task(src) * rows..(task(src) + 1) * rows];
-                    for i in 0..s {
-                        let at = i * c3 + hi * dh;
-                        add_into(&mut dst[at..at + dh], &q_rows[i * dh..(i + 1) * dh]);
-                    }
-                    for (part, wi) in look_around_holders(src, w) {
-                        let from = task(wi) * la + part * rows;
-                        for i in 0..s {
-                            let (k_at, v_at) = (i * c3 + d + hi * dh, i * c3 + 2 * d + hi * dh);
-                            let r = from + i * dh..from + (i + 1) * dh;
-                            add_into(&mut dst[k_at..k_at + dh], &gk_la[r.clone()]);
-                            add_into(&mut dst[v_at..v_at + dh], &gv_la[r]);
-                        }
+                for (i, row) in dst.chunks_exact_mut(c3).enumerate() {
+                    row[..d].copy_from_slice(&gq[win * rows + i * d..][..d]);
+                }
+                for (part, wi) in look_around_holders(src, w) {
+                    let from = (bi * w + wi) * la + part * rows;
+                    for (i, row) in dst.chunks_exact_mut(c3).enumerate() {
+                        let r = from + i * d..from + (i + 1) * d;
+                        add_into(&mut row[d..2 * d], &gk_la[r.clone()]);
+                        add_into(&mut row[2 * d..], &gv_la[r]);
                     }
                 }
             });
     }
     out
+}
+
+/// The `gemm` form of [`local_window16::attend_backward`] for other sizes: one window, all
+/// heads, the weights `[heads, s, 3s]` row-major; `scratch` holds `s·3s` values.
+/// q, go, dq: [s, d]; k, v, dk, dv: [3s, d]; mask: [s, 3s]
+fn local_mha_window_backward(
+    [q, k, v]: [&[f32]; 3],
+    go: &[f32],
+    weights: &[f32],
+    mask: &[f32],
+    [s, d, dh]: [usize; 3],
+    ds: &mut [f32],
+    [dq, dk, dv]: [&mut [f32]; 3],
+) {
+    let block = s * 3 * s;
+    let ds = &mut ds[..block];
+    for h in 0..d / dh {
+        let col = h * dh;
+        let (qm, km, vm) = (
+            Mat::strided(q, col, d, s, dh),
+            Mat::strided(k, col, d, 3 * s, dh),
+            Mat::strided(v, col, d, 3 * s, dh),
+        );
+        let gom = Mat::strided(go, col, d, s, dh);
+        let p = &weights[h * block..(h + 1) * block];
+        let pm = Mat::dense(p, s, 3 * s);
+        matmul_rows_into((&mut dv[col..], d), pm, true, gom, false, 1.0);
+        matmul_into(ds, gom, false, vm, true, 1.0);
+        softmax_backward(ds, p, 3 * s, |i| Some(&mask[i * 3 * s..(i + 1) * 3 * s]));
+        let dsm = Mat::dense(ds, s, 3 * s);
+        matmul_rows_into((&mut dq[col..], d), dsm, false, km, false, 1.0);
+        matmul_rows_into((&mut dk[col..], d), dsm, true, qm, false, 1.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::{max_diff, wave};
+    use super::*;
+
+    /// The training `LocalMHA` in the register kernels (forward with its transposed weights,
+    /// and backward) against the `gemm` form, at the paper's head width and window, with 1, 2
+    /// and 8 heads, padded tokens, a fully padded window and the pad slots at both ends.
+    #[test]
+    fn local_mha_register_kernels_match_the_gemm_form() {
+        let (s, dh) = (16, 16);
+        if !local_mha_in_registers(dh, s) {
+            eprintln!("skipped: this CPU has no AVX-512F, so the register kernels do not run");
+            return;
+        }
+        let device = crate::cpu();
+        for (b, w, heads) in [(2, 4, 2), (1, 3, 8), (2, 2, 1)] {
+            let (n, d) = (w * s, heads * dh);
+            // the second row: its last window and three more tokens are padding
+            let valid: Vec<bool> = (0..b * n).map(|i| i < n || i % n < n - s - 3).collect();
+            let mask = crate::to_vec(crate::masks::exact_local_mask(&valid, b, n, s, &device).bias);
+            let qkv = wave(b * n * 3 * d, 0.3);
+            let grad = wave(b * n * d, 0.9);
+            let inv_freq: Vec<f32> = (0..dh / 2)
+                .map(|i| 10000f32.powf(-(2.0 * i as f32) / dh as f32))
+                .collect();
+            let dims = [b, w, s, d];
+            let run = |in_registers: bool| {
+                let (out, weights) =
+                    local_mha_forward_in(in_registers, &qkv, &mask, dims, heads, &inv_freq, -1.0);
+                let g = local_mha_backward_in(
+                    in_registers,
+                    [&qkv, &mask, &weights, &grad],
+                    dims,
+                    heads,
+                    &inv_freq,
+                    -1.0,
+                );
+                (out, weights, g)
+            };
+            let ((out_r, w_r, g_r), (out_g, w_g, g_g)) = (run(true), run(false));
+            let case = format!("[{b}, {n}, {d}] {heads} heads");
+            assert!(max_diff(out_r, out_g) < 1e-5, "{case}: output");
+            // the register kernels keep [3s, s] per head, the gemm form [s, 3s]
+            let block = 3 * s * s;
+            let untransposed: Vec<f32> = (0..w_r.len())
+                .map(|at| {
+                    let (base, i, j) = (at / block * block, at % block / (3 * s), at % (3 * s));
+                    w_r[base + j * s + i]
+                })
+                .collect();
+            assert!(max_diff(untransposed, w_g) < 1e-6, "{case}: weights");
+            let scale = g_g.iter().fold(0f32, |m, x| m.max(x.abs()));
+            assert!(scale > 0.1, "{case}: the gradients are {scale} at most");
+            let worst = max_diff(g_r, g_g);
+            assert!(
+                worst < 1e-5 * scale,
+                "{case}: gradient off by {worst} (of {scale})"
+            );
+        }
+    }
 }

@@ -929,11 +929,17 @@ mod tests {
 
     /// Model B's rotary `LocalMHA`: the op and the decomposed form agree in output and in the
     /// gradients of the input, the norm and both projections, with padded tokens and a length
-    /// that is not a multiple of the window.
+    /// that is not a multiple of the window; the last case has the paper's head width and
+    /// window (the register kernels, on CPUs with AVX-512F).
     #[test]
     fn local_mha_matches_the_decomposed_gradients() {
         // (batch, tokens, width, heads, window).
-        for dims in [[2, 11, 16, 2, 4], [1, 5, 8, 1, 8], [2, 16, 32, 4, 2]] {
+        for dims in [
+            [2, 11, 16, 2, 4],
+            [1, 5, 8, 1, 8],
+            [2, 16, 32, 4, 2],
+            [2, 40, 32, 2, 16],
+        ] {
             local_mha_case(dims);
         }
     }
