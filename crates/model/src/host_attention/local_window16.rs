@@ -130,20 +130,8 @@ unsafe fn softmax_columns<const EXACT: bool>(pt: &mut [f32], mask_t: &[f32]) {
             max = _mm512_max_ps(x, max);
         }
         let mut sum = _mm512_setzero_ps();
-        let mut lanes = [0f32; WIDTH];
         for j in 0..KEYS {
-            _mm512_storeu_ps(
-                lanes.as_mut_ptr(),
-                _mm512_sub_ps(_mm512_loadu_ps(row(j)), max),
-            );
-            for x in &mut lanes {
-                *x = if EXACT {
-                    crate::host_math::exp_f32_via_f64(*x)
-                } else {
-                    crate::host_math::exp(*x)
-                };
-            }
-            let e = _mm512_loadu_ps(lanes.as_ptr());
+            let e = exp_lanes::<EXACT>(_mm512_sub_ps(_mm512_loadu_ps(row(j)), max));
             _mm512_storeu_ps(row(j), e);
             sum = _mm512_add_ps(sum, e);
         }
@@ -301,6 +289,26 @@ unsafe fn softmax_backward_columns(ds_t: &mut [f32], pt: &[f32], mask_t: &[f32])
             );
         }
     }
+}
+
+/// e^x of each lane (x <= 0: a logit minus its row's maximum): [`crate::host_math::exp`], or
+/// [`crate::host_math::exp_f32_via_f64`] when `EXACT`, through a lane array whose loop the
+/// compiler vectorises.
+#[inline]
+#[target_feature(enable = "avx512f")]
+pub(super) fn exp_lanes<const EXACT: bool>(x: __m512) -> __m512 {
+    let mut lanes = [0f32; WIDTH];
+    // SAFETY: `lanes` holds the 16 values of one register.
+    unsafe { _mm512_storeu_ps(lanes.as_mut_ptr(), x) };
+    for x in &mut lanes {
+        *x = if EXACT {
+            crate::host_math::exp_f32_via_f64(*x)
+        } else {
+            crate::host_math::exp(*x)
+        };
+    }
+    // SAFETY: as above.
+    unsafe { _mm512_loadu_ps(lanes.as_ptr()) }
 }
 
 /// `mask` `[16, 48]` transposed into `mask_t` `[48, 16]`.

@@ -29,6 +29,8 @@ use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
 #[cfg(target_arch = "x86_64")]
+mod keys16;
+#[cfg(target_arch = "x86_64")]
 mod local_window16;
 pub(crate) mod train;
 
@@ -232,11 +234,17 @@ pub(crate) fn packed_attention(
         }
     });
     let scale = 1.0 / (dh as f32).sqrt();
+    // the register kernel takes 16- and 32-wide heads and biases of one value per key (masks)
+    #[cfg(target_arch = "x86_64")]
+    let in_registers = keys16::takes(dh) && bias.as_ref().is_none_or(|bs| bs.dims[2] == 1);
+    #[cfg(not(target_arch = "x86_64"))]
+    let in_registers = false;
     // [B, H, Lq, dh] per pair in parallel, then merged into [B, Lq, H·dh].
     let mut per_head = vec![0f32; b * heads * lq * dh];
     if lq * dh > 0 {
+        let scratch = if in_registers { 16 * lk } else { lq * lk };
         per_head.par_chunks_mut(lq * dh).enumerate().for_each_init(
-            || vec![0f32; lq * lk],
+            || vec![0f32; scratch],
             |scores, (pair, o)| {
                 let (bi, hi) = (pair / heads, pair % heads);
                 let qm = Mat::strided(&qh, bi * lq * cq + q_col + hi * dh, cq, lq, dh);
@@ -244,6 +252,13 @@ pub(crate) fn packed_attention(
                 let km = Mat::strided(kv_data, base + k_col, ckv, lk, dh);
                 let vm = Mat::strided(kv_data, base + v_col, ckv, lk, dh);
                 let bias_row = |i| bias.as_ref().map(|bs| bs.row(bi, hi, i));
+                #[cfg(target_arch = "x86_64")]
+                if in_registers {
+                    let kv = [qm, km, vm];
+                    // SAFETY: `keys16::takes` checked that the CPU supports AVX-512F.
+                    unsafe { keys16::attend(kv, bias_row(0), scale, scores, (o, dh)) };
+                    return;
+                }
                 head::<false>(qm, km, vm, (o, dh), scores, scale, bias_row, BiasMode::Add);
             },
         );
@@ -893,6 +908,88 @@ mod tests {
             Default::default(),
         );
         assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
+    }
+
+    /// The register kernel of 16- and 32-wide packed heads against the `gemm` form of one pair: query
+    /// blocks with and without a partial block, key counts with and without a remainder of
+    /// four, no bias, a per-key mask (finite and infinite), keys all blocked (0) and a NaN
+    /// logit (its query's row NaN); the heads read as column blocks of packed rows.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn packed_heads_in_registers_match_the_gemm_form() {
+        for dh in [16, 32] {
+            if !keys16::takes(dh) {
+                eprintln!("skipped: this CPU has no AVX-512F, so the register kernel does not run");
+                return;
+            }
+            packed_heads_case(dh);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    fn packed_heads_case(dh: usize) {
+        for (lq, lk) in [(1, 1), (7, 3), (16, 48), (37, 203)] {
+            // packed rows of three heads, the pair's head in the middle
+            let (q, kv) = (wave(lq * 3 * dh, 0.1), wave(lk * 3 * dh, 0.2));
+            let qm = Mat::strided(&q, dh, 3 * dh, lq, dh);
+            let km = Mat::strided(&kv, dh, 3 * dh, lk, dh);
+            let vm = Mat::strided(&kv, 2 * dh, 3 * dh, lk, dh);
+            let mut masked = vec![0f32; lk];
+            for (j, m) in masked.iter_mut().enumerate() {
+                *m = match j % 5 {
+                    1 => -65504.0,
+                    3 => f32::NEG_INFINITY,
+                    _ => 0.0,
+                };
+            }
+            let mut poisoned = masked.clone();
+            poisoned[lk / 2] = f32::NAN;
+            let biases = [
+                None,
+                Some(masked),
+                Some(vec![f32::NEG_INFINITY; lk]),
+                Some(poisoned),
+            ];
+            for (case, bias) in biases.iter().enumerate() {
+                let scale = 0.25;
+                let mut got = vec![0f32; lq * dh];
+                let mut scores = vec![0f32; dh * lk];
+                // SAFETY: `available` checked that the CPU supports AVX-512F.
+                unsafe {
+                    keys16::attend(
+                        [qm, km, vm],
+                        bias.as_deref(),
+                        scale,
+                        &mut scores,
+                        (&mut got, dh),
+                    )
+                };
+                let mut want = vec![0f32; lq * dh];
+                let mut scores = vec![0f32; lq * lk];
+                let row = |_| bias.as_deref();
+                head::<false>(
+                    qm,
+                    km,
+                    vm,
+                    (&mut want, dh),
+                    &mut scores,
+                    scale,
+                    row,
+                    BiasMode::Add,
+                );
+                let what = format!("[{lq}, {lk}] heads {dh} wide, bias case {case}");
+                if case == 3 && lk > 1 {
+                    // (with one key, the NaN is the only logit: no finite logit, 0)
+                    assert!(got.iter().chain(&want).all(|x| x.is_nan()), "{what}");
+                    continue;
+                }
+                if case == 2 {
+                    assert!(got.iter().all(|&x| x == 0.0), "{what}");
+                }
+                let worst = max_diff(got, want);
+                assert!(worst < 1e-5, "{what}: {worst}");
+            }
+        }
     }
 
     /// The inference `LocalMHA` kernels (the register kernel at the paper's sizes where the CPU
