@@ -89,10 +89,9 @@ unsafe fn attend_heads<const DH: usize, const QB: usize>(
         let nq = LANES.min(lq - i0);
         // the block's queries, scaled and transposed: lane i of qt[c] is query i0 + i
         let mut qt = [[0f32; LANES]; DH];
-        for i in 0..nq {
-            let row = &q.data[q.off + (i0 + i) * q.rs..][..DH];
-            for (c, &x) in row.iter().enumerate() {
-                qt[c][i] = x * scale;
+        for (c, lanes) in qt.iter_mut().enumerate() {
+            for (i, lane) in lanes[..nq].iter_mut().enumerate() {
+                *lane = q.data[q.off + (i0 + i) * q.rs + c] * scale;
             }
         }
         // SAFETY: `Mat::strided` checked that the lk rows of k and v (DH values each, rows
