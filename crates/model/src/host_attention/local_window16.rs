@@ -311,6 +311,46 @@ pub(super) fn exp_lanes<const EXACT: bool>(x: __m512) -> __m512 {
     unsafe { _mm512_loadu_ps(lanes.as_ptr()) }
 }
 
+/// `super::rotate_pieces` for 16-wide pieces: each piece `x` (one register) becomes
+/// `x·cos + swap(x)·sin`, the halves swapped by one shuffle; the same two products and sum.
+/// rows: [R, per_position·16], tables `(cos, sin)`: [positions, 16]
+///
+/// # Safety
+/// The CPU must support AVX-512F ([`available`]).
+#[target_feature(enable = "avx512f")]
+pub(super) unsafe fn rotate_pieces(
+    rows: &mut [f32],
+    (cos, sin): (&[f32], &[f32]),
+    [first_pos, per_position]: [usize; 2],
+) {
+    let width = WIDTH * per_position;
+    if width == 0 {
+        return;
+    }
+    assert_eq!(rows.len() % width, 0, "rows of {per_position} pieces of 16");
+    let positions = rows.len() / width;
+    assert!(
+        cos.len() >= (first_pos + positions) * WIDTH
+            && sin.len() >= (first_pos + positions) * WIDTH,
+        "rotary tables"
+    );
+    for (r, row) in rows.chunks_exact_mut(width).enumerate() {
+        let t = (first_pos + r) * WIDTH;
+        // SAFETY: rows of the tables inside them (checked above); pieces of 16 inside `row`.
+        unsafe {
+            let c = _mm512_loadu_ps(cos.as_ptr().add(t));
+            let s = _mm512_loadu_ps(sin.as_ptr().add(t));
+            for piece in row.chunks_exact_mut(WIDTH) {
+                let x = _mm512_loadu_ps(piece.as_ptr());
+                // [a | b] -> [b | a]: 256-bit halves exchanged
+                let swapped = _mm512_shuffle_f32x4::<0b01_00_11_10>(x, x);
+                let y = _mm512_add_ps(_mm512_mul_ps(x, c), _mm512_mul_ps(swapped, s));
+                _mm512_storeu_ps(piece.as_mut_ptr(), y);
+            }
+        }
+    }
+}
+
 /// `mask` `[16, 48]` transposed into `mask_t` `[48, 16]`.
 fn transpose_mask(mask: &[f32], mask_t: &mut [f32]) {
     for i in 0..WIDTH {

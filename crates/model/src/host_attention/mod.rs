@@ -453,100 +453,98 @@ fn local_mha_rows(
     }
 }
 
-/// Rotary tables of window positions `0..positions`: cos and sin `[positions, dh]` (both halves
-/// of a row use the same frequencies).
+/// Rotary tables of window positions `0..positions`, `[positions, dh]` each: cos (both halves
+/// of a row use the same frequencies), and sin with the signs of each direction folded in, so
+/// that a rotation is `x·cos + swap(x)·sin` with `swap([a | b]) = [b | a]`:
+/// `[−sin | sin]` for the rotation, `[sin | −sin]` for its transpose.
 struct RopeTables {
     cos: Vec<f32>,
-    sin: Vec<f32>,
+    sin_rotate: Vec<f32>,
+    sin_transposed: Vec<f32>,
     dh: usize,
 }
 
 impl RopeTables {
     fn new(inv_freq: &[f32], dh: usize, positions: usize) -> Self {
         let half = dh / 2;
-        let (mut cos, mut sin) = (vec![0f32; positions * dh], vec![0f32; positions * dh]);
+        let mut cos = vec![0f32; positions * dh];
+        let mut sin_rotate = vec![0f32; positions * dh];
+        let mut sin_transposed = vec![0f32; positions * dh];
         for t in 0..positions {
             for c in 0..dh {
                 let a = t as f32 * inv_freq[c % half.max(1)];
-                cos[t * dh + c] = a.cos();
-                sin[t * dh + c] = a.sin();
+                let sin = a.sin();
+                let at = t * dh + c;
+                cos[at] = a.cos();
+                (sin_rotate[at], sin_transposed[at]) =
+                    if c < half { (-sin, sin) } else { (sin, -sin) };
             }
         }
-        Self { cos, sin, dh }
+        Self {
+            cos,
+            sin_rotate,
+            sin_transposed,
+            dh,
+        }
     }
 
     /// In place, row r (all its `heads` heads, side by side) at position `first_pos + r`:
     /// x·cos + rotate_half(x)·sin per head, where rotate_half([a | b]) = [−b | a].
     /// rows: [R, heads·dh]
     fn rotate_heads(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
-        self.apply(rows, [first_pos, heads], false);
+        self.rotate(rows, (&self.cos, &self.sin_rotate), [first_pos, heads]);
     }
 
     /// The transpose of [`Self::rotate_heads`] (its backward): dy·cos + rotate_halfᵀ(dy·sin),
     /// where rotate_halfᵀ([c | e]) = [e | −c]. rows: [R, heads·dh]
     fn rotate_heads_transposed(&self, rows: &mut [f32], first_pos: usize, heads: usize) {
-        self.apply(rows, [first_pos, heads], true);
+        self.rotate(rows, (&self.cos, &self.sin_transposed), [first_pos, heads]);
     }
 
-    /// Rotates consecutive `dh`-wide pieces of `rows`, `per_position` pieces at each position
-    /// from `first_pos` on.
-    fn apply(&self, rows: &mut [f32], [first_pos, per_position]: [usize; 2], transposed: bool) {
-        rotate_pieces(
-            rows,
-            (&self.cos, &self.sin),
-            self.dh,
-            [first_pos, per_position],
-            transposed,
-        );
+    /// [`rotate_pieces`] with one direction's tables; 16-wide heads in registers where the
+    /// CPU has AVX-512F.
+    fn rotate(&self, rows: &mut [f32], tables: (&[f32], &[f32]), position: [usize; 2]) {
+        #[cfg(target_arch = "x86_64")]
+        if self.dh == local_window16::WIDTH && local_window16::available() {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            unsafe { local_window16::rotate_pieces(rows, tables, position) };
+            return;
+        }
+        rotate_pieces(rows, tables, self.dh, position);
     }
 }
 
-/// Rotary-rotation pieces inside one register of the narrowest vector unit (AVX2).
-const ROPE_BLOCK: usize = 8;
-
 crate::host_math::vectorised! {
-    /// [`RopeTables::apply`]: rotates consecutive `dh`-wide pieces of `rows`,
-    /// `per_position` pieces at each position from `first_pos` on, with the tables
-    /// `(cos, sin)` `[positions, dh]`. Loops of [`ROPE_BLOCK`] fixed lanes over the two halves
-    /// (a head's half is 8 wide in the paper's model: a run-time loop of 8 stays scalar when
-    /// the compiler vectorises for 16), then the rest one by one; the same arithmetic either way.
+    /// [`RopeTables::rotate_heads`] and its transpose: rows of `per_position` consecutive
+    /// `dh`-wide pieces, row r at position `first_pos + r`, each piece `x` becoming
+    /// `x·cos + swap(x)·sin` (`swap` exchanges its halves) with the tables `(cos, sin)`
+    /// `[positions, dh]` of one direction: two products and one sum per element, the
+    /// arithmetic of the two-term rotation formulas bit for bit (16-wide pieces on AVX-512 CPUs
+    /// take `local_window16::rotate_pieces`, the same arithmetic in registers).
     fn rotate_pieces(
         rows: &mut [f32],
         tables: (&[f32], &[f32]),
         dh: usize,
         position: [usize; 2],
-        transposed: bool,
     ) {
         let [first_pos, per_position] = position;
-        let half = dh / 2;
         let (cos, sin) = tables;
-        // (lo, hi) of one rotation from (a, b) = (lo, hi) before it.
-        let rotate = |a: f32, b: f32, [c_lo, c_hi, s_lo, s_hi]: [f32; 4]| {
-            if transposed {
-                (a * c_lo + b * s_hi, b * c_hi - a * s_lo)
-            } else {
-                (a * c_lo - b * s_lo, b * c_hi + a * s_hi)
-            }
-        };
-        for (r, row) in rows.chunks_exact_mut(dh).enumerate() {
-            let t = first_pos + r / per_position;
+        let width = dh * per_position;
+        if width == 0 {
+            return;
+        }
+        assert_eq!(rows.len() % width, 0, "rows of {per_position} pieces of {dh}");
+        let half = dh / 2;
+        for (r, row) in rows.chunks_exact_mut(width).enumerate() {
+            let t = first_pos + r;
             let (cs, sn) = (&cos[t * dh..(t + 1) * dh], &sin[t * dh..(t + 1) * dh]);
-            let (lo, hi) = row.split_at_mut(half);
-            let (c_lo, c_hi) = cs.split_at(half);
-            let (s_lo, s_hi) = sn.split_at(half);
-            let mut c = 0;
-            while c + ROPE_BLOCK <= half {
-                let block = c..c + ROPE_BLOCK;
-                let (lo, hi) = (&mut lo[block.clone()], &mut hi[block.clone()]);
-                let (c_lo, c_hi) = (&c_lo[block.clone()], &c_hi[block.clone()]);
-                let (s_lo, s_hi) = (&s_lo[block.clone()], &s_hi[block]);
-                for k in 0..ROPE_BLOCK {
-                    (lo[k], hi[k]) = rotate(lo[k], hi[k], [c_lo[k], c_hi[k], s_lo[k], s_hi[k]]);
+            for piece in row.chunks_exact_mut(dh) {
+                let (lo, hi) = piece.split_at_mut(half);
+                for (k, (a, b)) in lo.iter_mut().zip(hi.iter_mut()).enumerate() {
+                    let (x, y) = (*a, *b);
+                    *a = x * cs[k] + y * sn[k];
+                    *b = y * cs[half + k] + x * sn[half + k];
                 }
-                c += ROPE_BLOCK;
-            }
-            for k in c..half {
-                (lo[k], hi[k]) = rotate(lo[k], hi[k], [c_lo[k], c_hi[k], s_lo[k], s_hi[k]]);
             }
         }
     }
@@ -908,6 +906,44 @@ mod tests {
             Default::default(),
         );
         assert!(max_diff(crate::to_vec(got), crate::to_vec(merge(want))) < 1e-5);
+    }
+
+    /// The rotary rotation (16-wide pieces and others, one or several heads per position) and
+    /// its transpose against the two-term formulas, bit for bit, and the transpose undoing it.
+    #[test]
+    fn rotary_pieces_match_the_rotation_formulas() {
+        for (dh, heads) in [(16, 1), (16, 3), (6, 2), (32, 2)] {
+            let half = dh / 2;
+            let positions = 5;
+            let inv_freq: Vec<f32> = (0..half)
+                .map(|i| 10000f32.powf(-(2.0 * i as f32) / dh as f32))
+                .collect();
+            let rope = RopeTables::new(&inv_freq, dh, positions + 2);
+            let x = wave(positions * heads * dh, 0.4);
+            let (mut fwd, mut back) = (x.clone(), x.clone());
+            rope.rotate_heads(&mut fwd, 2, heads);
+            rope.rotate_heads_transposed(&mut back, 2, heads);
+            for (i, (&f, &b)) in fwd.iter().zip(&back).enumerate() {
+                let (t, c) = (2 + i / (heads * dh), i % dh);
+                let piece = &x[i - c..i - c + dh];
+                let a = t as f32 * inv_freq[c % half];
+                let (cos, sin) = (a.cos(), a.sin());
+                let (want_f, want_b) = if c < half {
+                    let (p, q) = (piece[c], piece[c + half]);
+                    (p * cos - q * sin, p * cos + q * sin)
+                } else {
+                    let (p, q) = (piece[c], piece[c - half]);
+                    (p * cos + q * sin, p * cos - q * sin)
+                };
+                assert_eq!(f.to_bits(), want_f.to_bits(), "dh {dh}, value {i}");
+                assert_eq!(b.to_bits(), want_b.to_bits(), "dh {dh}, value {i}");
+            }
+            rope.rotate_heads_transposed(&mut fwd, 2, heads);
+            assert!(
+                max_diff(fwd, x) < 1e-5,
+                "dh {dh}: the transpose is the inverse"
+            );
+        }
     }
 
     /// The register kernel of 16- and 32-wide packed heads against the `gemm` form of one pair: query
