@@ -47,7 +47,7 @@ pub(crate) fn forward(x: &[f32], gamma: &[f32], beta: &[f32], eps: f32) -> (Vec<
         "layer norm shapes"
     );
     let rows = x.len() / d;
-    let (mut y, mut stats) = (vec![0f32; x.len()], vec![0f32; rows * STATS]);
+    let (mut y, mut stats) = (crate::parallel::zeros(x.len()), vec![0f32; rows * STATS]);
     y.par_chunks_mut(ROWS_PER_TASK * d)
         .zip(stats.par_chunks_mut(ROWS_PER_TASK * STATS))
         .zip(x.par_chunks(ROWS_PER_TASK * d))
@@ -99,7 +99,7 @@ pub(crate) fn backward(
             && stats.len() == x.len() / d * STATS,
         "layer norm gradient shapes"
     );
-    let mut dx = vec![0f32; x.len()];
+    let mut dx = crate::parallel::zeros(x.len());
     // One (dγ, dβ) partial per task, in task order.
     let partials: Vec<Vec<f64>> = dx
         .par_chunks_mut(ROWS_PER_TASK * d)

@@ -259,7 +259,7 @@ fn forward_into_tiles(
 pub(crate) fn input_grad(dy: &[f32], w: View, rows: usize) -> Vec<f32> {
     let (d_in, d_out) = (w.rows, w.cols);
     assert_eq!(dy.len(), rows * d_out, "gradient of {rows}×{d_out}");
-    let mut dx = vec![0f32; rows * d_in];
+    let mut dx = crate::parallel::zeros(rows * d_in);
     if rows == 0 || d_in == 0 || d_out == 0 {
         return dx;
     }

@@ -128,6 +128,17 @@ fn keep_working(done: &AtomicBool) {
     }
 }
 
+/// `n` zeros, written on every core of the pool: `vec![0.0; n]` zero-fills on the calling
+/// thread, and the host kernels' outputs, weights and gradients run to tens of megabytes in
+/// training (a serial stretch while the other cores wait).
+/// Below 256 KiB one thread fills it (the split would cost more).
+pub(crate) fn zeros(n: usize) -> Vec<f32> {
+    if n < 1 << 16 {
+        return vec![0.0; n];
+    }
+    rayon::iter::repeat_n(0f32, n).collect()
+}
+
 /// Whether a forward whose inputs look like `x` may be split into parallel row chunks: not under
 /// autodiff (one graph, one pass) and only in f32 (a device configured for another default float
 /// type keeps that setting on the calling thread, so everything runs there).

@@ -346,7 +346,7 @@ fn local_mha_windows<const EXACT: bool>(
         "the register kernels do not take heads of {dh} and windows of {s} here"
     );
     let block = s * 3 * s;
-    let mut out = vec![0f32; b * w * s * d];
+    let mut out = crate::parallel::zeros(b * w * s * d);
     let window = |(qs, ks, vs, scratch): &mut (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>),
                   win: usize,
                   o: &mut [f32],

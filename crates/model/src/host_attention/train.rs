@@ -34,6 +34,7 @@ use super::{
     local_mha_windows, look_around_rows, merge_heads, softmax_row,
 };
 use crate::dropout_mask::{DropMask, fill_keep_mask};
+use crate::parallel::zeros;
 use rayon::prelude::*;
 
 /// Where the heads are in the packed projections: head `h` of the queries is columns
@@ -203,8 +204,9 @@ pub(crate) fn forward(
     sh.check(&at);
     let (lq, lk, dh) = (sh.lq, sh.lk, at.dh);
     let pairs = sh.b * at.heads;
-    let mut per_head = vec![0f32; pairs * lq * dh];
-    let mut weights = vec![0f32; pairs * lq * lk];
+    // (the weights run to ~70 MB in model B's decoders: filled on every core)
+    let mut per_head = zeros(pairs * lq * dh);
+    let mut weights = zeros(pairs * lq * lk);
     let scale = 1.0 / (dh as f32).sqrt();
     if lq * lk * dh > 0 {
         per_head
@@ -307,31 +309,48 @@ pub(crate) fn backward(
             },
         )
         .collect();
-    let mut gq = vec![0f32; sh.b * lq * sh.cq];
+    // Each batch row's gradients sum its own heads' pairs: one task per batch row (with the
+    // zero fill), so this assembly runs on every core.
+    let mut gq = zeros(sh.b * lq * sh.cq);
     let mut gkv = if same {
         Vec::new()
     } else {
-        vec![0f32; sh.b * lk * sh.ckv]
+        zeros(sh.b * lk * sh.ckv)
     };
-    for (pair, (dq, dk, dv)) in per_pair.iter().enumerate() {
-        let (bi, hi) = (pair / at.heads, pair % at.heads);
-        let col = hi * dh;
-        for i in 0..lq {
-            let dst = (bi * lq + i) * sh.cq + at.q_col + col;
-            add_into(&mut gq[dst..dst + dh], &dq[i * dh..(i + 1) * dh]);
+    let assemble = |bi: usize, gq: &mut [f32], gkv: Option<&mut [f32]>| {
+        let mut gkv = gkv;
+        for hi in 0..at.heads {
+            let (dq, dk, dv) = &per_pair[bi * at.heads + hi];
+            let col = hi * dh;
+            for i in 0..lq {
+                let dst = i * sh.cq + at.q_col + col;
+                add_into(&mut gq[dst..dst + dh], &dq[i * dh..(i + 1) * dh]);
+            }
+            let (target, stride) = match gkv.as_deref_mut() {
+                Some(t) => (t, sh.ckv),
+                None => (&mut gq[..], sh.cq),
+            };
+            for j in 0..lk {
+                let row = j * stride;
+                // Added, not copied: with self-attention, blocks that share columns sum their
+                // gradients.
+                let (k_at, v_at) = (row + at.k_col + col, row + at.v_col + col);
+                add_into(&mut target[k_at..k_at + dh], &dk[j * dh..(j + 1) * dh]);
+                add_into(&mut target[v_at..v_at + dh], &dv[j * dh..(j + 1) * dh]);
+            }
         }
-        let (target, stride) = if same {
-            (&mut gq, sh.cq)
-        } else {
-            (&mut gkv, sh.ckv)
-        };
-        for j in 0..lk {
-            let row = (bi * lk + j) * stride;
-            // Added, not copied: with self-attention, blocks that share columns sum their
-            // gradients.
-            let (k_at, v_at) = (row + at.k_col + col, row + at.v_col + col);
-            add_into(&mut target[k_at..k_at + dh], &dk[j * dh..(j + 1) * dh]);
-            add_into(&mut target[v_at..v_at + dh], &dv[j * dh..(j + 1) * dh]);
+    };
+    if lq * sh.cq > 0 {
+        if same {
+            gq.par_chunks_mut(lq * sh.cq)
+                .enumerate()
+                .for_each(|(bi, g)| assemble(bi, g, None));
+        } else if lk * sh.ckv > 0 {
+            // (without keys every gradient is 0)
+            gq.par_chunks_mut(lq * sh.cq)
+                .zip(gkv.par_chunks_mut(lk * sh.ckv))
+                .enumerate()
+                .for_each(|(bi, (g, kv))| assemble(bi, g, Some(kv)));
         }
     }
     (gq, gkv)
@@ -409,8 +428,8 @@ pub(crate) fn block_local_forward(
     let windows = b * w;
     assert!(q.len() == windows * s * d && k.len() == q.len() && v.len() == q.len());
     assert_eq!(mask.len(), windows * 3 * s, "mask");
-    let mut out = vec![0f32; windows * s * d];
-    let mut weights = vec![0f32; windows * s * 3 * s];
+    let mut out = zeros(windows * s * d);
+    let mut weights = zeros(windows * s * 3 * s);
     let scale = 1.0 / (d as f32).sqrt();
     if s * d > 0 {
         out.par_chunks_mut(s * d)
@@ -462,10 +481,10 @@ pub(crate) fn block_local_backward(
     let (rows, la) = (s * d, 3 * s * d);
     assert!(grad.len() == windows * rows && weights.len() == windows * s * 3 * s);
     let scale = 1.0 / (d as f32).sqrt();
-    let mut gq = vec![0f32; windows * rows];
+    let mut gq = zeros(windows * rows);
     // Per window: the gradients of its look-around keys and values, [3s, d] each.
-    let mut gk_la = vec![0f32; windows * la];
-    let mut gv_la = vec![0f32; windows * la];
+    let mut gk_la = zeros(windows * la);
+    let mut gv_la = zeros(windows * la);
     if rows > 0 {
         gq.par_chunks_mut(rows)
             .zip(gk_la.par_chunks_mut(la))
@@ -493,7 +512,7 @@ pub(crate) fn block_local_backward(
     }
     // Each window sums the look-around gradients of the windows that hold it.
     let gather = |la_grads: &[f32]| {
-        let mut g = vec![0f32; windows * rows];
+        let mut g = zeros(windows * rows);
         if rows > 0 {
             g.par_chunks_mut(rows).enumerate().for_each(|(win, dst)| {
                 let (bi, src) = (win / w, win % w);
@@ -546,7 +565,7 @@ pub(super) fn local_mha_forward_in(
         "LocalMHA shapes"
     );
     let rope = RopeTables::new(inv_freq, dh, 3 * s);
-    let mut weights = vec![0f32; b * w * heads * s * 3 * s];
+    let mut weights = zeros(b * w * heads * s * 3 * s);
     let out = local_mha_windows::<true>(
         qkv,
         mask,
@@ -617,9 +636,9 @@ fn local_mha_backward_in(
     );
     let (rows, la) = (s * d, 3 * s * d);
     // Per window, all heads side by side: dq [s, d] and the look-around dk, dv [3s, d].
-    let mut gq = vec![0f32; windows * rows];
-    let mut gk_la = vec![0f32; windows * la];
-    let mut gv_la = vec![0f32; windows * la];
+    let mut gq = zeros(windows * rows);
+    let mut gk_la = zeros(windows * la);
+    let mut gv_la = zeros(windows * la);
     if rows > 0 {
         gq.par_chunks_mut(rows)
             .zip(gk_la.par_chunks_mut(la))
@@ -682,7 +701,7 @@ fn local_mha_backward_in(
     // Assemble [b, n, 3d] by windows of tokens: queries from their own window, keys and values
     // summed over the three windows whose look-around holds them (part p of window src + 1 - p).
     let c3 = 3 * d;
-    let mut out = vec![0f32; b * n * c3];
+    let mut out = zeros(b * n * c3);
     if s * c3 > 0 {
         out.par_chunks_mut(s * c3)
             .enumerate()
