@@ -130,13 +130,22 @@ fn keep_working(done: &AtomicBool) {
 
 /// `n` zeros, written on every core of the pool: `vec![0.0; n]` zero-fills on the calling
 /// thread, and the host kernels' outputs, weights and gradients run to tens of megabytes in
-/// training (a serial stretch while the other cores wait).
-/// Below 256 KiB one thread fills it (the split would cost more).
+/// training (a serial stretch while the other cores wait). Below 256 KiB one thread fills it
+/// (the split would cost more). (Collecting `rayon::iter::repeat_n` wrote element by element:
+/// slower than the serial `memset`.)
+#[allow(unsafe_code)]
 pub(crate) fn zeros(n: usize) -> Vec<f32> {
-    if n < 1 << 16 {
+    const CHUNK: usize = 1 << 14;
+    if n < 4 * CHUNK {
         return vec![0.0; n];
     }
-    rayon::iter::repeat_n(0f32, n).collect()
+    let mut v = Vec::with_capacity(n);
+    v.spare_capacity_mut()[..n]
+        .par_chunks_mut(CHUNK)
+        .for_each(|c| c.fill(std::mem::MaybeUninit::new(0.0)));
+    // SAFETY: the capacity holds n elements, and every one of them was written just above.
+    unsafe { v.set_len(n) };
+    v
 }
 
 /// Whether a forward whose inputs look like `x` may be split into parallel row chunks: not under

@@ -18,8 +18,8 @@
 //! that skips NaN, `exp` of `x - max` — [`crate::host_math::exp`], or the correctly rounded
 //! [`crate::host_math::exp_f32_via_f64`] when `EXACT`, as the training kernels use —, sum in
 //! key order, times the reciprocal, 0 for a row without a finite logit) — only the order of its
-//! sum differs from the row kernel. The softmax backward is `train::softmax_backward`'s, in the
-//! same f64 arithmetic and key order, so it is bit-identical given the same dP.
+//! sum differs from the row kernel. The softmax backward is `train::softmax_backward`'s f64
+//! arithmetic, its sum over the keys in order (the row kernel's in eight f64 lanes).
 
 use std::arch::x86_64::*;
 
@@ -250,7 +250,7 @@ pub(super) unsafe fn attend_backward(
 
 /// In place, lane-wise (a lane is a query): dS = P ⊙ (dP − Σ_keys dP ⊙ P) with dPᵀ in `ds_t`
 /// and Pᵀ in `pt` (`[48, 16]` each), 0 where `mask_t` is non-zero; the sum and the difference
-/// in f64, keys in order (as `train::softmax_backward`).
+/// in f64, keys in order (`train::softmax_backward`'s arithmetic).
 ///
 /// # Safety
 /// The CPU must support AVX-512F; the slices hold at least [`BLOCK`] values.

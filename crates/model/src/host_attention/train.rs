@@ -375,13 +375,34 @@ fn softmax_backward<'a>(
         .zip(p.chunks_exact(cols))
         .enumerate()
     {
-        let delta: f64 = drow
+        softmax_backward_row(drow, prow, replaced(i));
+    }
+}
+
+/// f64 accumulators of [`softmax_backward_row`]'s sum (one AVX-512 register of f64).
+const SUM_LANES: usize = 8;
+
+crate::host_math::vectorised! {
+    /// One row of [`softmax_backward`]. The f64 sum runs over [`SUM_LANES`] accumulators
+    /// (then the rest in order): a strict sequential f64 fold does not vectorise, and f64's
+    /// rounding in any order stays far below the f32 results'.
+    fn softmax_backward_row(drow: &mut [f32], prow: &[f32], mask: Option<&[f32]>) {
+        let mut lanes = [0f64; SUM_LANES];
+        let mut chunks = drow.chunks_exact(SUM_LANES).zip(prow.chunks_exact(SUM_LANES));
+        for (g, x) in &mut chunks {
+            for ((a, &g), &x) in lanes.iter_mut().zip(g).zip(x) {
+                *a += g as f64 * x as f64;
+            }
+        }
+        let whole = drow.len() / SUM_LANES * SUM_LANES;
+        let rest: f64 = drow[whole..]
             .iter()
-            .zip(prow)
+            .zip(&prow[whole..])
             .map(|(&g, &x)| g as f64 * x as f64)
             .sum();
+        let delta = lanes.iter().sum::<f64>() + rest;
         let ds = |g: f32, x: f32| (x as f64 * (g as f64 - delta)) as f32;
-        match replaced(i) {
+        match mask {
             Some(mask) => {
                 for ((g, &x), &m) in drow.iter_mut().zip(prow).zip(mask) {
                     *g = if m == 0.0 { ds(*g, x) } else { 0.0 };
