@@ -194,4 +194,16 @@ mod tests {
             assert_eq!(sum, (0..20_000u64).map(|i| i ^ t as u64).sum::<u64>());
         }
     }
+
+    /// Every size (below, at and above the parallel threshold, and not a multiple of a chunk)
+    /// comes back with its length, all zeros, in memory that held other values before.
+    #[test]
+    fn zeros_fill_every_element() {
+        for n in [0, 1, 1000, 1 << 16, (1 << 16) + 1, 3 << 17] {
+            drop(vec![7f32; n]);
+            let z = zeros(n);
+            assert_eq!(z.len(), n);
+            assert!(z.iter().all(|&x| x.to_bits() == 0), "{n} values");
+        }
+    }
 }
