@@ -535,7 +535,8 @@ pub(crate) struct LocalMhaSpec {
 #[backend_extension(Flex, Autodiff)]
 pub(crate) trait LocalMhaBackend: Backend {
     /// qkv: [B, N, 3D] (N a multiple of the window s), mask: [B, 1, N/s, s, 3s] ->
-    /// (out [B, N, D], weights [B·H·N/s, s, 3s])
+    /// (out [B, N, D], weights [B·N/s·H, s·3s]: per window, per head, in the layout the
+    /// backward reads, see `host_attention::train::local_mha_forward`)
     fn local_mha_with_weights(
         qkv: FloatTensor<Self>,
         mask: FloatTensor<Self>,
@@ -581,7 +582,7 @@ impl LocalMhaBackend for Flex {
         );
         (
             tensor(out, vec![b, w * s, d]),
-            tensor(weights, vec![b * spec.heads * w, s, 3 * s]),
+            tensor(weights, vec![b * w * spec.heads, s * 3 * s]),
         )
     }
 
