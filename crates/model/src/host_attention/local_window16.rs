@@ -76,33 +76,10 @@ pub(super) unsafe fn attend<const EXACT: bool>(
             let qv: [__m512; WIDTH] =
                 std::array::from_fn(|c| _mm512_loadu_ps(qt.as_ptr().add(c * WIDTH)));
             // scores, transposed: pt[j] = Σ_c q[·, c]·k[j, c]
-            for j0 in (0..KEYS).step_by(4) {
-                let mut acc = [_mm512_setzero_ps(); 4];
-                for (c, &qc) in qv.iter().enumerate() {
-                    for (kk, a) in acc.iter_mut().enumerate() {
-                        let kj = _mm512_set1_ps(k[(j0 + kk) * d + col + c]);
-                        *a = _mm512_fmadd_ps(qc, kj, *a);
-                    }
-                }
-                for (kk, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(pt.as_mut_ptr().add((j0 + kk) * WIDTH), a);
-                }
-            }
+            lanes_times_rows(&qv, k, (d, col), pt);
             softmax_columns::<EXACT>(pt, mask_t);
-            // outputs: o[i] = Σ_j p[j, i]·v[j], eight queries at a time
-            for i0 in (0..WIDTH).step_by(8) {
-                let mut acc = [_mm512_setzero_ps(); 8];
-                for j in 0..KEYS {
-                    let vj = _mm512_loadu_ps(v.as_ptr().add(j * d + col));
-                    for (qq, a) in acc.iter_mut().enumerate() {
-                        let p = _mm512_set1_ps(pt[j * WIDTH + i0 + qq]);
-                        *a = _mm512_fmadd_ps(p, vj, *a);
-                    }
-                }
-                for (qq, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(o.as_mut_ptr().add((i0 + qq) * d + col), a);
-                }
-            }
+            // outputs: o[i] = Σ_j p[j, i]·v[j]
+            weights_times_keys(pt, v, (d, col), o);
         }
     }
 }
@@ -190,60 +167,107 @@ pub(super) unsafe fn attend_backward(
             let row = |m: &[f32], i: usize| _mm512_loadu_ps(m.as_ptr().add(i * d + col));
             // dV[j] = Σ_i P[i, j]·dO[i]
             let go_rows: [__m512; WIDTH] = std::array::from_fn(|i| row(go, i));
-            for j0 in (0..KEYS).step_by(4) {
-                let mut acc = [_mm512_setzero_ps(); 4];
-                for (i, &g) in go_rows.iter().enumerate() {
-                    for (kk, a) in acc.iter_mut().enumerate() {
-                        *a = _mm512_fmadd_ps(_mm512_set1_ps(pt[(j0 + kk) * WIDTH + i]), g, *a);
-                    }
-                }
-                for (kk, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(dv.as_mut_ptr().add((j0 + kk) * d + col), a);
-                }
-            }
+            weights_times_rows(pt, &go_rows, (d, col), dv);
             // dPᵀ[j] = Σ_c dOᵀ[c]·v[j, c], as the scores in `attend`
             let go_cols: [__m512; WIDTH] =
                 std::array::from_fn(|c| _mm512_loadu_ps(go_t.as_ptr().add(c * WIDTH)));
-            for j0 in (0..KEYS).step_by(4) {
-                let mut acc = [_mm512_setzero_ps(); 4];
-                for (c, &gc) in go_cols.iter().enumerate() {
-                    for (kk, a) in acc.iter_mut().enumerate() {
-                        let vj = _mm512_set1_ps(v[(j0 + kk) * d + col + c]);
-                        *a = _mm512_fmadd_ps(gc, vj, *a);
-                    }
-                }
-                for (kk, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(ds_t.as_mut_ptr().add((j0 + kk) * WIDTH), a);
-                }
-            }
+            lanes_times_rows(&go_cols, v, (d, col), ds_t);
             softmax_backward_columns(ds_t, pt, mask_t);
-            // dQ[i] = Σ_j dS[i, j]·k[j], eight queries at a time
-            for i0 in (0..WIDTH).step_by(8) {
-                let mut acc = [_mm512_setzero_ps(); 8];
-                for j in 0..KEYS {
-                    let kj = row(k, j);
-                    for (qq, a) in acc.iter_mut().enumerate() {
-                        *a = _mm512_fmadd_ps(_mm512_set1_ps(ds_t[j * WIDTH + i0 + qq]), kj, *a);
-                    }
-                }
-                for (qq, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(dq.as_mut_ptr().add((i0 + qq) * d + col), a);
-                }
-            }
+            // dQ[i] = Σ_j dS[i, j]·k[j]
+            weights_times_keys(ds_t, k, (d, col), dq);
             // dK[j] = Σ_i dS[i, j]·q[i]
             let q_rows: [__m512; WIDTH] = std::array::from_fn(|i| row(q, i));
-            for j0 in (0..KEYS).step_by(4) {
-                let mut acc = [_mm512_setzero_ps(); 4];
-                for (i, &qi) in q_rows.iter().enumerate() {
-                    for (kk, a) in acc.iter_mut().enumerate() {
-                        let s = _mm512_set1_ps(ds_t[(j0 + kk) * WIDTH + i]);
-                        *a = _mm512_fmadd_ps(s, qi, *a);
-                    }
-                }
-                for (kk, &a) in acc.iter().enumerate() {
-                    _mm512_storeu_ps(dk.as_mut_ptr().add((j0 + kk) * d + col), a);
-                }
+            weights_times_rows(ds_t, &q_rows, (d, col), dk);
+        }
+    }
+}
+
+/// `out[j·16 + i] = Σ_c lanes[c][i]·m[j·d + col + c]` for the 48 rows `j` of `m`, four at a
+/// time: the scores (lanes: the transposed queries) or dPᵀ (the transposed output gradient),
+/// each a sequential sum of fused multiply-adds over the channels.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn lanes_times_rows(
+    lanes: &[__m512; WIDTH],
+    m: &[f32],
+    (d, col): (usize, usize),
+    out: &mut [f32],
+) {
+    assert!(out.len() >= BLOCK, "[48, 16] output");
+    for j0 in (0..KEYS).step_by(4) {
+        let mut acc = [_mm512_setzero_ps(); 4];
+        for (c, &lane) in lanes.iter().enumerate() {
+            for (kk, a) in acc.iter_mut().enumerate() {
+                let x = _mm512_set1_ps(m[(j0 + kk) * d + col + c]);
+                *a = _mm512_fmadd_ps(lane, x, *a);
             }
+        }
+        for (kk, &a) in acc.iter().enumerate() {
+            // SAFETY: row j0 + kk < 48 of 16 values, inside `out` (checked above).
+            unsafe { _mm512_storeu_ps(out.as_mut_ptr().add((j0 + kk) * WIDTH), a) };
+        }
+    }
+}
+
+/// `out[j·d + col ..][..16] = Σ_i w[j·16 + i]·rows[i]` for the 48 keys `j`, four at a time:
+/// dV (weights P, rows dO) and dK (weights dS, rows q), each a sequential sum over the queries.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn weights_times_rows(
+    w: &[f32],
+    rows: &[__m512; WIDTH],
+    (d, col): (usize, usize),
+    out: &mut [f32],
+) {
+    assert!(
+        w.len() >= BLOCK && col + WIDTH <= d && out.len() >= KEYS * d,
+        "[48, 16] weights, [48, d] output"
+    );
+    for j0 in (0..KEYS).step_by(4) {
+        let mut acc = [_mm512_setzero_ps(); 4];
+        for (i, &r) in rows.iter().enumerate() {
+            for (kk, a) in acc.iter_mut().enumerate() {
+                *a = _mm512_fmadd_ps(_mm512_set1_ps(w[(j0 + kk) * WIDTH + i]), r, *a);
+            }
+        }
+        for (kk, &a) in acc.iter().enumerate() {
+            // SAFETY: columns col..col + 16 <= d of row j0 + kk < 48 (checked above).
+            unsafe { _mm512_storeu_ps(out.as_mut_ptr().add((j0 + kk) * d + col), a) };
+        }
+    }
+}
+
+/// `out[i·d + col ..][..16] = Σ_j w[j·16 + i]·m[j·d + col ..][..16]` for the 16 queries `i`,
+/// eight at a time: the output (weights P, rows v) and dQ (weights dS, rows k), each a
+/// sequential sum over the keys.
+///
+/// # Safety
+/// The CPU must support AVX-512F.
+#[inline]
+#[target_feature(enable = "avx512f")]
+unsafe fn weights_times_keys(w: &[f32], m: &[f32], (d, col): (usize, usize), out: &mut [f32]) {
+    assert!(
+        w.len() >= BLOCK && col + WIDTH <= d && m.len() >= KEYS * d && out.len() >= WIDTH * d,
+        "[48, 16] weights, [48, d] rows, [16, d] output"
+    );
+    for i0 in (0..WIDTH).step_by(8) {
+        let mut acc = [_mm512_setzero_ps(); 8];
+        for j in 0..KEYS {
+            // SAFETY: columns col..col + 16 <= d of row j < 48 (checked above).
+            let mj = unsafe { _mm512_loadu_ps(m.as_ptr().add(j * d + col)) };
+            for (qq, a) in acc.iter_mut().enumerate() {
+                *a = _mm512_fmadd_ps(_mm512_set1_ps(w[j * WIDTH + i0 + qq]), mj, *a);
+            }
+        }
+        for (qq, &a) in acc.iter().enumerate() {
+            // SAFETY: as above, row i0 + qq < 16.
+            unsafe { _mm512_storeu_ps(out.as_mut_ptr().add((i0 + qq) * d + col), a) };
         }
     }
 }
