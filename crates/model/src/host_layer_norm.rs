@@ -20,18 +20,35 @@ const ROWS_PER_TASK: usize = 64;
 /// compiler; one AVX-512 register of f32).
 const LANES: usize = 16;
 
-/// Σ f(i) over a row by [`LANES`] accumulators.
+/// Σ f(a[j], b[j], c[j]) over a row (three slices of one length) by [`LANES`] accumulators,
+/// then the tail in order. By iterators: indexing through a closure kept these loops scalar
+/// (the forward ran ~3× slower per row than burn's row kernel).
 #[inline(always)]
-fn lane_sum(n: usize, f: impl Fn(usize) -> f32) -> f32 {
+fn lane_sum_of3([a, b, c]: [&[f32]; 3], f: impl Fn(f32, f32, f32) -> f32) -> f32 {
     let mut acc = [0f32; LANES];
-    let whole = n / LANES * LANES;
-    for base in (0..whole).step_by(LANES) {
-        for (l, a) in acc.iter_mut().enumerate() {
-            *a += f(base + l);
+    let (ca, cb, cc) = (
+        a.chunks_exact(LANES),
+        b.chunks_exact(LANES),
+        c.chunks_exact(LANES),
+    );
+    let tail = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .zip(cc.remainder());
+    let tail: f32 = tail.map(|((&a, &b), &c)| f(a, b, c)).sum();
+    for ((a, b), c) in ca.zip(cb).zip(cc) {
+        for (acc, ((&a, &b), &c)) in acc.iter_mut().zip(a.iter().zip(b).zip(c)) {
+            *acc += f(a, b, c);
         }
     }
-    let tail: f32 = (whole..n).map(&f).sum();
     acc.iter().sum::<f32>() + tail
+}
+
+/// [`lane_sum_of3`] of one slice.
+#[inline(always)]
+fn lane_sum_of(x: &[f32], f: impl Fn(f32) -> f32) -> f32 {
+    lane_sum_of3([x, x, x], |v, _, _| f(v))
 }
 
 /// Per-row statistics: `[mean, 1/√(var + eps)]` for each row.
@@ -70,11 +87,11 @@ vectorised! {
             .zip(y.chunks_exact_mut(d))
             .zip(stats.chunks_exact_mut(STATS))
         {
-            let mean = lane_sum(d, |j| x[j]) / d as f32;
-            let var = lane_sum(d, |j| (x[j] - mean) * (x[j] - mean)) / d as f32;
+            let mean = lane_sum_of(x, |v| v) / d as f32;
+            let var = lane_sum_of(x, |v| (v - mean) * (v - mean)) / d as f32;
             let rstd = 1.0 / (var + eps).sqrt();
-            for j in 0..d {
-                y[j] = (x[j] - mean) * rstd * gamma[j] + beta[j];
+            for (((y, &x), &g), &b) in y.iter_mut().zip(x).zip(gamma).zip(beta) {
+                *y = (x - mean) * rstd * g + b;
             }
             st[0] = mean;
             st[1] = rstd;
@@ -143,14 +160,15 @@ vectorised! {
             .zip(stats.chunks_exact(STATS))
         {
             let (mean, rstd) = (st[0], st[1]);
-            let xhat = |j: usize| (x[j] - mean) * rstd;
-            let mean_g = lane_sum(d, |j| dy[j] * gamma[j]) * inv_d;
-            let mean_gx = lane_sum(d, |j| dy[j] * gamma[j] * xhat(j)) * inv_d;
-            for j in 0..d {
-                let xh = xhat(j);
-                dx[j] = rstd * (dy[j] * gamma[j] - mean_g - xh * mean_gx);
-                dgamma[j] += (dy[j] * xh) as f64;
-                dbeta[j] += dy[j] as f64;
+            let xhat = |x: f32| (x - mean) * rstd;
+            let mean_g = lane_sum_of3([dy, gamma, x], |dy, g, _| dy * g) * inv_d;
+            let mean_gx = lane_sum_of3([dy, gamma, x], |dy, g, x| dy * g * xhat(x)) * inv_d;
+            let grads = dx.iter_mut().zip(dgamma.iter_mut()).zip(dbeta.iter_mut());
+            for (((dx, dg), db), ((&x, &dy), &g)) in grads.zip(x.iter().zip(dy).zip(gamma)) {
+                let xh = xhat(x);
+                *dx = rstd * (dy * g - mean_g - xh * mean_gx);
+                *dg += (dy * xh) as f64;
+                *db += dy as f64;
             }
         }
     }
