@@ -352,9 +352,7 @@ fn local_mha_windows<const EXACT: bool>(
                   o: &mut [f32],
                   kept: Option<&mut [f32]>| {
         let (bi, wi) = (win / w, win % w);
-        local_mha_rows(x, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
-        rope.rotate_heads(qs, 2 * s, heads);
-        rope.rotate_heads(ks, 0, heads);
+        local_mha_rows(x, [bi, wi], dims, [scale, pad], (rope, heads), [qs, ks, vs]);
         let rows = &mask[win * block..(win + 1) * block];
         // the scratch: the register kernel's transposed mask, then one head's weights unless
         // they are kept
@@ -413,23 +411,23 @@ struct LocalMhaDims {
 }
 
 /// The rows the `LocalMHA` task of window `wi` of batch `bi` reads from the packed qkv
-/// `[B, W·s, 3d]`, columns `first..first + width` of each of q, k and v (one head, or all heads
-/// side by side): its `s` queries times `scale` into `qs` `[s, width]`, and the keys and values
-/// of its `3s` look-around tokens (`pad` outside the sequence) into `ks`, `vs` `[3s, width]`;
-/// not yet rotated.
+/// `[B, W·s, 3d]`, all heads (head h is column block h): its `s` queries times `scale` into
+/// `qs` `[s, d]`, and the keys and values of its `3s` look-around tokens (`pad` outside the
+/// sequence) into `ks`, `vs` `[3s, d]`; the queries and keys then rotated (window-local
+/// positions: keys 0..3s, queries 2s..3s).
 fn local_mha_rows(
     x: &[f32],
     [bi, wi]: [usize; 2],
     dims: LocalMhaDims,
-    [first, width]: [usize; 2],
     [scale, pad]: [f32; 2],
+    (rope, heads): (&RopeTables, usize),
     [qs, ks, vs]: [&mut [f32]; 3],
 ) {
     let LocalMhaDims { w, s, d } = dims;
     let (n, c3) = (w * s, 3 * d);
-    let token = |t: usize| (bi * n + t) * c3 + first;
-    for (i, q) in qs.chunks_exact_mut(width).enumerate() {
-        let src = &x[token(wi * s + i)..][..width];
+    let token = |t: usize| (bi * n + t) * c3;
+    for (i, q) in qs.chunks_exact_mut(d).enumerate() {
+        let src = &x[token(wi * s + i)..][..d];
         for (q, &v) in q.iter_mut().zip(src) {
             *q = v * scale;
         }
@@ -437,12 +435,12 @@ fn local_mha_rows(
     for part in 0..3 {
         let src_win = (wi + part).checked_sub(1).filter(|&sw| sw < w);
         for i in 0..s {
-            let dst = (part * s + i) * width..(part * s + i + 1) * width;
+            let dst = (part * s + i) * d..(part * s + i + 1) * d;
             match src_win {
                 Some(sw) => {
                     let t = token(sw * s + i);
-                    ks[dst.clone()].copy_from_slice(&x[t + d..t + d + width]);
-                    vs[dst].copy_from_slice(&x[t + 2 * d..t + 2 * d + width]);
+                    ks[dst.clone()].copy_from_slice(&x[t + d..t + 2 * d]);
+                    vs[dst].copy_from_slice(&x[t + 2 * d..t + 3 * d]);
                 }
                 None => {
                     ks[dst.clone()].fill(pad);
@@ -451,6 +449,8 @@ fn local_mha_rows(
             }
         }
     }
+    rope.rotate_heads(qs, 2 * s, heads);
+    rope.rotate_heads(ks, 0, heads);
 }
 
 /// Rotary tables of window positions `0..positions`, `[positions, dh]` each: cos (both halves
@@ -990,7 +990,7 @@ mod tests {
                 let scale = 0.25;
                 let mut got = vec![0f32; lq * dh];
                 let mut scores = vec![0f32; dh * lk];
-                // SAFETY: `available` checked that the CPU supports AVX-512F.
+                // SAFETY: `takes` checked that the CPU supports AVX-512F.
                 unsafe {
                     keys16::attend(
                         [qm, km, vm],

@@ -317,8 +317,7 @@ pub(crate) fn backward(
     } else {
         zeros(sh.b * lk * sh.ckv)
     };
-    let assemble = |bi: usize, gq: &mut [f32], gkv: Option<&mut [f32]>| {
-        let mut gkv = gkv;
+    let assemble = |bi: usize, gq: &mut [f32], mut gkv: Option<&mut [f32]>| {
         for hi in 0..at.heads {
             let (dq, dk, dv) = &per_pair[bi * at.heads + hi];
             let col = hi * dh;
@@ -676,9 +675,8 @@ fn local_mha_backward_in(
                 },
                 |(qs, ks, vs, scratch), (win, ((dq, dk), dv))| {
                     let (bi, wi) = (win / w, win % w);
-                    local_mha_rows(qkv, [bi, wi], dims, [0, d], [scale, pad], [qs, ks, vs]);
-                    rope.rotate_heads(qs, 2 * s, heads);
-                    rope.rotate_heads(ks, 0, heads);
+                    let consts = [scale, pad];
+                    local_mha_rows(qkv, [bi, wi], dims, consts, (&rope, heads), [qs, ks, vs]);
                     let p = &weights[win * heads * block..(win + 1) * heads * block];
                     let go = &grad[(bi * n + wi * s) * d..(bi * n + wi * s + s) * d];
                     let masks = &mask[win * block..(win + 1) * block];
